@@ -6,8 +6,9 @@
 //! ghost still at step `m - 1`), written to a scratch buffer, then stored: that is exactly the
 //! dependency rule, without any per-neighbour test. Ghosts are refreshed after the last ring.
 
+use crate::kernel::Kernel;
 use crate::lattice::{Cell, Grid, Rings};
-use crate::law::{Coefficients, FIRST_OFFSETS, Law, SECOND_OFFSETS};
+use crate::law::Law;
 use crate::motion::Motion;
 use crate::{ModelError, Scenario};
 
@@ -65,9 +66,7 @@ pub struct EngineState {
 pub struct Engine {
     grid: Grid,
     law: Law,
-    coeffs: Coefficients,
-    first: [isize; 8],
-    second: [isize; 16],
+    kernel: Kernel,
     ghosts: Vec<(u32, u32)>,
     histories: Vec<History>,
     /// Leader cells as (row-major true index, set).
@@ -119,14 +118,12 @@ impl Engine {
         Ok(Engine {
             grid,
             law: scenario.law,
-            coeffs: scenario.law.coefficients(),
-            first: grid.deltas(&FIRST_OFFSETS),
-            second: grid.deltas(&SECOND_OFFSETS),
+            kernel: Kernel::new(&grid, scenario.law),
             ghosts: grid.ghosts(),
             histories,
             leader_cells,
             step: 0,
-            scratch: vec![0.0; 2 * widest],
+            scratch: Kernel::scratch(widest),
         })
     }
 
@@ -196,7 +193,7 @@ impl Engine {
             "one displacement per leader set"
         );
         self.step += 1;
-        let (first, second, coeffs) = (self.first, self.second, self.coeffs);
+        let kernel = self.kernel;
         for (set, h) in self.histories.iter_mut().enumerate() {
             h.d = ds[set];
             for &k in h.rings.ring(0) {
@@ -213,22 +210,7 @@ impl Engine {
                 });
             }
             for r in 1..=h.rings.max_ring() {
-                let cells = h.rings.ring(r);
-                let half = self.scratch.len() / 2;
-                let (tx, ty) = self.scratch.split_at_mut(half);
-                match (coeffs.c1 != 0.0, coeffs.c2 != 0.0) {
-                    (true, false) => {
-                        sweep::<true, false>(&h.ux, &h.uy, cells, &first, &second, coeffs, tx, ty)
-                    }
-                    (false, true) => {
-                        sweep::<false, true>(&h.ux, &h.uy, cells, &first, &second, coeffs, tx, ty)
-                    }
-                    _ => sweep::<true, true>(&h.ux, &h.uy, cells, &first, &second, coeffs, tx, ty),
-                }
-                for (t, &k) in cells.iter().enumerate() {
-                    h.ux[k as usize] = tx[t];
-                    h.uy[k as usize] = ty[t];
-                }
+                kernel.ring(&mut h.ux, &mut h.uy, h.rings.ring(r), &mut self.scratch);
                 if let Some(obs) = observer.as_deref_mut() {
                     obs(VirtualView {
                         set,
@@ -358,41 +340,5 @@ impl Engine {
         }
         self.step = state.step;
         Ok(())
-    }
-}
-
-/// Targets of `cells` from the fields as they stand, into `tx`, `ty`. Each cell's neighbours are
-/// summed in the fixed order of [`FIRST_OFFSETS`] then [`SECOND_OFFSETS`].
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn sweep<const F: bool, const S: bool>(
-    ux: &[f64],
-    uy: &[f64],
-    cells: &[u32],
-    first: &[isize; 8],
-    second: &[isize; 16],
-    coeffs: Coefficients,
-    tx: &mut [f64],
-    ty: &mut [f64],
-) {
-    for (t, &k) in cells.iter().enumerate() {
-        let k = k as isize;
-        let (mut s1x, mut s1y, mut s2x, mut s2y) = (0.0, 0.0, 0.0, 0.0);
-        if F {
-            for &d in first {
-                let q = (k + d) as usize;
-                s1x += ux[q];
-                s1y += uy[q];
-            }
-        }
-        if S {
-            for &d in second {
-                let q = (k + d) as usize;
-                s2x += ux[q];
-                s2y += uy[q];
-            }
-        }
-        tx[t] = coeffs.combine(s1x, s2x);
-        ty[t] = coeffs.combine(s1y, s2y);
     }
 }

@@ -23,7 +23,9 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod band;
 pub mod engine;
+pub mod kernel;
 pub mod lattice;
 pub mod law;
 pub mod motion;
@@ -149,6 +151,16 @@ pub enum ModelError {
         a: usize,
         /// Second set.
         b: usize,
+    },
+    /// More agents than the rings allow (each band needs at least `depth` rings).
+    #[error("{agents} agents cannot share {rings} rings: each agent needs at least {depth} rings (the law's depth); use at most {} agents", rings / depth)]
+    TooManyAgents {
+        /// Agents asked for.
+        agents: usize,
+        /// Rings of the leader set with the fewest.
+        rings: usize,
+        /// The law's depth.
+        depth: usize,
     },
     /// A saved state that does not fit the engine.
     #[error("saved state does not match this scenario (set count or lattice size differ)")]

@@ -5,9 +5,10 @@
 //! superposition done by running each set's history on its own. It shares no code with the
 //! engine beyond the input types.
 
-#![allow(dead_code)]
+#![allow(dead_code, missing_debug_implementations)]
 
-use swarm_agents::{Law, Motion, Scenario};
+use proptest::prelude::*;
+use swarm_agents::{Law, LeaderSpec, Motion, Scenario};
 
 /// Positions of every cell of the padded frame (true and fictitious) of one history.
 #[derive(Clone)]
@@ -178,4 +179,106 @@ pub fn leader_bound(s: &Scenario, m: u64) -> f64 {
 
 pub fn uniform(speed: f64, dir: [f64; 2]) -> Motion {
     Motion::uniform(speed, dir, None).unwrap()
+}
+
+pub fn law_strategy() -> impl Strategy<Value = Law> {
+    prop_oneof![
+        Just(Law::FNI),
+        Just(Law::SNI),
+        Just(Law::MI),
+        (0.0f64..2.0, 0.01f64..2.0).prop_map(|(a, b)| Law::weighted(a, b).unwrap()),
+        (0.01f64..2.0).prop_map(|a| Law::weighted(a, 0.0).unwrap()),
+    ]
+}
+
+pub fn motion_strategy() -> impl Strategy<Value = Motion> {
+    let dir = (-1.0f64..1.0, -1.0f64..1.0).prop_filter("non-zero", |(x, y)| x.hypot(*y) > 0.1);
+    prop_oneof![
+        (0.0f64..0.5, dir.clone(), proptest::option::of(1u64..6))
+            .prop_map(|(v, (x, y), until)| Motion::uniform(v, [x, y], until).unwrap()),
+        (
+            0.0f64..0.2,
+            -0.05f64..0.05,
+            dir,
+            proptest::option::of(1u64..6)
+        )
+            .prop_map(|(v0, a, (x, y), until)| Motion::accelerated(v0, a, [x, y], until).unwrap()),
+        proptest::collection::vec((1u64..4, -1.0f64..1.0, -1.0f64..1.0), 1..4).prop_map(|pts| {
+            let mut step = 0;
+            let points = pts
+                .into_iter()
+                .map(|(ds, x, y)| {
+                    step += ds;
+                    (step, [x, y])
+                })
+                .collect();
+            Motion::waypoints(points).unwrap()
+        }),
+    ]
+}
+
+/// A leader set's cells: a vertex, a side, an interior cell or a small cluster.
+pub fn shape_cells(n: u32, kind: u8, a: u32, b: u32) -> Vec<(u32, u32)> {
+    let l = n - 1;
+    match kind % 4 {
+        0 => vec![[(0, 0), (l, 0), (0, l), (l, l)][(a % 4) as usize]],
+        1 => match a % 4 {
+            0 => (0..n).map(|i| (i, 0)).collect(),
+            1 => (0..n).map(|i| (i, l)).collect(),
+            2 => (0..n).map(|j| (0, j)).collect(),
+            _ => (0..n).map(|j| (l, j)).collect(),
+        },
+        2 => vec![(a % n, b % n)],
+        _ => {
+            let (i0, j0) = (a % n, b % n);
+            let mut c = vec![(i0, j0)];
+            if i0 + 1 < n {
+                c.push((i0 + 1, j0));
+            }
+            if j0 + 2 < n {
+                c.push((i0, j0 + 2));
+            }
+            c
+        }
+    }
+}
+
+pub fn scenario_strategy() -> impl Strategy<Value = (Scenario, u64)> {
+    (
+        2u32..9,
+        law_strategy(),
+        proptest::collection::vec(
+            (any::<u8>(), any::<u32>(), any::<u32>(), motion_strategy()),
+            1..4,
+        ),
+        1u64..10,
+    )
+        .prop_map(|(n, law, sets, steps)| {
+            let mut taken = std::collections::BTreeSet::new();
+            let mut leaders = Vec::new();
+            for (kind, a, b, motion) in sets {
+                let cells = shape_cells(n, kind, a, b);
+                if cells.iter().any(|c| taken.contains(c))
+                    || taken.len() + cells.len() >= (n * n) as usize
+                {
+                    continue;
+                }
+                taken.extend(cells.iter().copied());
+                leaders.push(LeaderSpec { cells, motion });
+            }
+            if leaders.is_empty() {
+                leaders.push(LeaderSpec {
+                    cells: vec![(n - 1, 0)],
+                    motion: uniform(0.1, [1.0, -1.0]),
+                });
+            }
+            (
+                Scenario {
+                    size: n as usize,
+                    law,
+                    leaders,
+                },
+                steps,
+            )
+        })
 }

@@ -1,0 +1,419 @@
+//! Bands of rings: how one agent's share of the lattice evolves, without any I/O.
+//!
+//! Every leader set's history is cut into `K` bands of consecutive rings, band `k` owned by agent
+//! `k`. Ring `r` reads rings `r - g ..= r + g` (`g` the law's depth), so agent `k` needs
+//! - its inner neighbour's outer `g` rings at step `m` (the inner halo), and
+//! - its outer neighbour's inner `g` rings at step `m - 1` (the outer halo),
+//!
+//! two messages per boundary per step. An agent sends its inner rings as soon as it has computed
+//! them (the "head"), so the inner neighbour can start step `m + 1` while this agent finishes
+//! step `m`: consecutive steps pipeline across agents. Every band is at least `g` rings wide, so
+//! a halo never spans two agents. The results are bit-identical to [`crate::Engine`]: the same
+//! [`Kernel`] on the same values, ring by ring.
+//!
+//! One step of agent `k` is, in this order:
+//! 1. [`BlockCore::apply_outer`] with the outer neighbour's message of step `m - 1` (not at `m = 1`);
+//! 2. [`BlockCore::begin_step`]: ghosts take their sources' step-`m - 1` values; leaders move;
+//! 3. [`BlockCore::apply_inner`] with the inner neighbour's message of step `m` (not for agent 0);
+//! 4. [`BlockCore::compute_head`], then [`BlockCore::pack_inner`] for the inner neighbour;
+//! 5. [`BlockCore::compute_tail`], then [`BlockCore::pack_outer`] for the outer neighbour;
+//! 6. [`BlockCore::pack_block`] for whoever records the configuration.
+//!
+//! Every message is, set by set, the `x` then the `y` displacements of its rings' cells in ring
+//! order (row-major within a ring).
+
+use crate::kernel::Kernel;
+use crate::lattice::{Grid, Rings};
+use crate::{ModelError, Scenario};
+
+/// Ring bounds of one history: band `k` is rings `bounds[k]..bounds[k + 1]`.
+pub type Bounds = Vec<usize>;
+
+/// Cuts rings `0..=R` into `agents` bands of at least `depth` rings, balancing cell counts.
+pub fn partition(rings: &Rings, agents: usize, depth: usize) -> Result<Bounds, ModelError> {
+    let total_rings = rings.max_ring() + 1;
+    if agents == 0 || agents * depth > total_rings {
+        return Err(ModelError::TooManyAgents {
+            agents,
+            rings: total_rings,
+            depth,
+        });
+    }
+    let total = rings.count(0, total_rings) as f64;
+    let mut bounds = vec![0usize];
+    for k in 1..agents {
+        // The first ring boundary whose inner cell count reaches k / agents of the total, kept
+        // at least `depth` rings from the previous bound and leaving room for the bands after.
+        let lo = bounds[k - 1] + depth;
+        let hi = total_rings - (agents - k) * depth;
+        let goal = total * k as f64 / agents as f64;
+        let mut b = lo;
+        while b < hi && (rings.count(0, b) as f64) < goal {
+            b += 1;
+        }
+        bounds.push(b);
+    }
+    bounds.push(total_rings);
+    Ok(bounds)
+}
+
+#[derive(Debug, Clone)]
+struct BandHistory {
+    rings: Rings,
+    /// Own rings `lo..hi`.
+    lo: usize,
+    hi: usize,
+    ux: Vec<f64>,
+    uy: Vec<f64>,
+    /// Ghosts whose sources lie in the band or its halos: the only ones its cells can read.
+    ghosts: Vec<(u32, u32)>,
+}
+
+/// One agent's share of every history: its bands, their halos, and the fields around them.
+#[derive(Debug, Clone)]
+pub struct BlockCore {
+    agent: usize,
+    agents: usize,
+    depth: usize,
+    kernel: Kernel,
+    histories: Vec<BandHistory>,
+    scratch: Vec<f64>,
+    step: u64,
+}
+
+impl BlockCore {
+    /// Agent `agent` of `agents` for `scenario`, at step 0.
+    pub fn new(scenario: &Scenario, agents: usize, agent: usize) -> Result<BlockCore, ModelError> {
+        assert!(agent < agents, "agent index out of range");
+        let depth = scenario.law.depth();
+        let grid = Grid::new(scenario.size, depth)?;
+        let mut histories = Vec::new();
+        let mut widest = 0;
+        for set in &scenario.leaders {
+            let rings = Rings::new(&grid, &set.cells)?;
+            let bounds = partition(&rings, agents, depth)?;
+            let (lo, hi) = (bounds[agent], bounds[agent + 1]);
+            let (from, to) = (
+                lo.saturating_sub(depth),
+                (hi + depth).min(rings.max_ring() + 1),
+            );
+            let ghosts = grid
+                .ghosts()
+                .into_iter()
+                .filter(|&(_, s)| {
+                    let (i, j) = grid.coords(s as usize);
+                    let r = rings.ring_of(&grid, i as usize, j as usize);
+                    (from..to).contains(&r)
+                })
+                .collect();
+            widest = widest.max(rings.widest());
+            histories.push(BandHistory {
+                rings,
+                lo,
+                hi,
+                ux: vec![0.0; grid.padded_cells()],
+                uy: vec![0.0; grid.padded_cells()],
+                ghosts,
+            });
+        }
+        Ok(BlockCore {
+            agent,
+            agents,
+            depth,
+            kernel: Kernel::new(&grid, scenario.law),
+            histories,
+            scratch: Kernel::scratch(widest),
+            step: 0,
+        })
+    }
+
+    /// This agent's index.
+    pub fn agent(&self) -> usize {
+        self.agent
+    }
+
+    /// The step last computed.
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// Whether there is an inner neighbour (agent `k - 1`).
+    pub fn has_inner(&self) -> bool {
+        self.agent > 0
+    }
+
+    /// Whether there is an outer neighbour (agent `k + 1`).
+    pub fn has_outer(&self) -> bool {
+        self.agent + 1 < self.agents
+    }
+
+    fn len_of(&self, span: impl Fn(&BandHistory) -> (usize, usize)) -> usize {
+        self.histories
+            .iter()
+            .map(|h| {
+                let (a, b) = span(h);
+                2 * h.rings.count(a, b)
+            })
+            .sum()
+    }
+
+    fn inner_halo(&self, h: &BandHistory) -> (usize, usize) {
+        (h.lo - self.depth, h.lo)
+    }
+
+    fn outer_halo(&self, h: &BandHistory) -> (usize, usize) {
+        (h.hi, h.hi + self.depth)
+    }
+
+    fn head(&self, h: &BandHistory) -> (usize, usize) {
+        (h.lo, h.lo + self.depth)
+    }
+
+    fn tail(&self, h: &BandHistory) -> (usize, usize) {
+        (h.hi - self.depth, h.hi)
+    }
+
+    /// Length (f64s) of the message from the inner neighbour; 0 for agent 0.
+    pub fn inner_len(&self) -> usize {
+        if !self.has_inner() {
+            return 0;
+        }
+        self.len_of(|h| self.inner_halo(h))
+    }
+
+    /// Length (f64s) of the message from the outer neighbour; 0 for the last agent.
+    pub fn outer_len(&self) -> usize {
+        if !self.has_outer() {
+            return 0;
+        }
+        self.len_of(|h| self.outer_halo(h))
+    }
+
+    /// Length (f64s) of [`BlockCore::pack_block`].
+    pub fn block_len(&self) -> usize {
+        self.len_of(|h| (h.lo, h.hi))
+    }
+
+    fn scatter(&mut self, msg: &[f64], span: impl Fn(&Self, &BandHistory) -> (usize, usize)) {
+        let mut at = 0;
+        for idx in 0..self.histories.len() {
+            let (a, b) = span(self, &self.histories[idx]);
+            let h = &mut self.histories[idx];
+            let cells = h.rings.rings(a, b);
+            let (xs, rest) = msg[at..].split_at(cells.len());
+            for (&k, &v) in cells.iter().zip(xs) {
+                h.ux[k as usize] = v;
+            }
+            for (&k, &v) in cells.iter().zip(&rest[..cells.len()]) {
+                h.uy[k as usize] = v;
+            }
+            at += 2 * cells.len();
+        }
+        assert_eq!(at, msg.len(), "halo message of the wrong length");
+    }
+
+    fn gather(&self, out: &mut [f64], span: impl Fn(&BandHistory) -> (usize, usize)) {
+        let mut at = 0;
+        for h in &self.histories {
+            let (a, b) = span(h);
+            let cells = h.rings.rings(a, b);
+            for (t, &k) in cells.iter().enumerate() {
+                out[at + t] = h.ux[k as usize];
+                out[at + cells.len() + t] = h.uy[k as usize];
+            }
+            at += 2 * cells.len();
+        }
+        assert_eq!(at, out.len(), "output buffer of the wrong length");
+    }
+
+    /// Stores the outer neighbour's inner rings of step `m - 1`.
+    pub fn apply_outer(&mut self, msg: &[f64]) {
+        self.scatter(msg, |me, h| me.outer_halo(h));
+    }
+
+    /// Starts step `step`: ghosts take their sources' values (step `m - 1`), then the leader
+    /// cells (agent 0) move to `ds` (one displacement per set).
+    pub fn begin_step(&mut self, step: u64, ds: &[[f64; 2]]) {
+        assert_eq!(step, self.step + 1, "steps run in order");
+        assert_eq!(
+            ds.len(),
+            self.histories.len(),
+            "one displacement per leader set"
+        );
+        self.step = step;
+        for (h, d) in self.histories.iter_mut().zip(ds) {
+            for &(g, s) in &h.ghosts {
+                h.ux[g as usize] = h.ux[s as usize];
+                h.uy[g as usize] = h.uy[s as usize];
+            }
+            if h.lo == 0 {
+                for &k in h.rings.ring(0) {
+                    h.ux[k as usize] = d[0];
+                    h.uy[k as usize] = d[1];
+                }
+            }
+        }
+    }
+
+    /// Stores the inner neighbour's outer rings of step `m`.
+    pub fn apply_inner(&mut self, msg: &[f64]) {
+        self.scatter(msg, |me, h| me.inner_halo(h));
+    }
+
+    fn compute(&mut self, span: impl Fn(&BandHistory, usize) -> (usize, usize)) {
+        let depth = self.depth;
+        for h in &mut self.histories {
+            let (a, b) = span(h, depth);
+            for r in a.max(1)..b {
+                self.kernel
+                    .ring(&mut h.ux, &mut h.uy, h.rings.ring(r), &mut self.scratch);
+            }
+        }
+    }
+
+    /// Computes the first `g` own rings of every history (what the inner neighbour waits for).
+    pub fn compute_head(&mut self) {
+        self.compute(|h, d| (h.lo, h.lo + d));
+    }
+
+    /// Computes the remaining own rings.
+    pub fn compute_tail(&mut self) {
+        self.compute(|h, d| (h.lo + d, h.hi));
+    }
+
+    /// The first `g` own rings of step `m`, for the inner neighbour (length: its `outer_len`).
+    pub fn pack_inner(&self, out: &mut [f64]) {
+        if !self.has_inner() {
+            return;
+        }
+        self.gather(out, |h| self.head(h));
+    }
+
+    /// Length (f64s) of [`BlockCore::pack_inner`]; 0 for agent 0.
+    pub fn pack_inner_len(&self) -> usize {
+        if !self.has_inner() {
+            return 0;
+        }
+        self.len_of(|h| self.head(h))
+    }
+
+    /// The last `g` own rings of step `m`, for the outer neighbour (length: its `inner_len`).
+    pub fn pack_outer(&self, out: &mut [f64]) {
+        if !self.has_outer() {
+            return;
+        }
+        self.gather(out, |h| self.tail(h));
+    }
+
+    /// Length (f64s) of [`BlockCore::pack_outer`]; 0 for the last agent.
+    pub fn pack_outer_len(&self) -> usize {
+        if !self.has_outer() {
+            return 0;
+        }
+        self.len_of(|h| self.tail(h))
+    }
+
+    /// Every own cell of every history at the current step (see the module docs for layout).
+    pub fn pack_block(&self, out: &mut [f64]) {
+        self.gather(out, |h| (h.lo, h.hi));
+    }
+}
+
+/// Puts agents' blocks back together into the configuration, the way [`crate::Engine`] does.
+#[derive(Debug, Clone)]
+pub struct Assembler {
+    grid: Grid,
+    histories: Vec<(Rings, Bounds)>,
+    /// Leader cells as (row-major true index, set), sorted.
+    leader_cells: Vec<(usize, usize)>,
+    fields: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+impl Assembler {
+    /// An assembler for `agents` agents running `scenario`.
+    pub fn new(scenario: &Scenario, agents: usize) -> Result<Assembler, ModelError> {
+        let depth = scenario.law.depth();
+        let grid = Grid::new(scenario.size, depth)?;
+        let n = grid.size();
+        let mut histories = Vec::new();
+        let mut leader_cells = Vec::new();
+        for (set, spec) in scenario.leaders.iter().enumerate() {
+            let rings = Rings::new(&grid, &spec.cells)?;
+            let bounds = partition(&rings, agents, depth)?;
+            histories.push((rings, bounds));
+            leader_cells.extend(
+                spec.cells
+                    .iter()
+                    .map(|&(i, j)| (j as usize * n + i as usize, set)),
+            );
+        }
+        leader_cells.sort_unstable();
+        let fields = histories
+            .iter()
+            .map(|_| (vec![0.0; n * n], vec![0.0; n * n]))
+            .collect();
+        Ok(Assembler {
+            grid,
+            histories,
+            leader_cells,
+            fields,
+        })
+    }
+
+    /// Length (f64s) of agent `agent`'s block.
+    pub fn block_len(&self, agent: usize) -> usize {
+        self.histories
+            .iter()
+            .map(|(r, b)| 2 * r.count(b[agent], b[agent + 1]))
+            .sum()
+    }
+
+    /// Stores agent `agent`'s block.
+    pub fn apply_block(&mut self, agent: usize, msg: &[f64]) {
+        let stride = self.grid.stride();
+        let (n, d) = (self.grid.size(), self.grid.depth());
+        let mut at = 0;
+        for ((rings, bounds), (fx, fy)) in self.histories.iter().zip(&mut self.fields) {
+            let cells = rings.rings(bounds[agent], bounds[agent + 1]);
+            let c = cells.len();
+            for (t, &k) in cells.iter().enumerate() {
+                let k = k as usize;
+                let q = (k / stride - d) * n + (k % stride - d);
+                fx[q] = msg[at + t];
+                fy[q] = msg[at + c + t];
+            }
+            at += 2 * c;
+        }
+        assert_eq!(
+            at,
+            msg.len(),
+            "block of the wrong length from agent {agent}"
+        );
+    }
+
+    /// The configuration with the sets at `ds`, as [`crate::Engine::positions_into`] gives it.
+    pub fn positions_into(&self, ds: &[[f64; 2]], out: &mut Vec<f64>) {
+        let n = self.grid.size();
+        out.clear();
+        out.reserve(2 * n * n);
+        let mut leaders = self.leader_cells.iter().peekable();
+        for k in 0..n * n {
+            let u = match leaders.peek() {
+                Some(&&(lk, set)) if lk == k => {
+                    leaders.next();
+                    ds[set]
+                }
+                _ => {
+                    let mut u = [self.fields[0].0[k], self.fields[0].1[k]];
+                    for (fx, fy) in &self.fields[1..] {
+                        u[0] += fx[k];
+                        u[1] += fy[k];
+                    }
+                    u
+                }
+            };
+            out.push((k % n) as f64 + u[0]);
+            out.push((k / n) as f64 + u[1]);
+        }
+    }
+}

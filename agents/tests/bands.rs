@@ -1,0 +1,143 @@
+//! Bands of rings against the single engine, bit for bit, for every agent count that fits.
+
+mod common;
+
+use common::scenario_strategy;
+use proptest::prelude::*;
+use swarm_agents::band::{Assembler, BlockCore};
+use swarm_agents::{Engine, Scenario};
+
+/// Runs `agents` block cores in one thread, passing halos by hand in the order the dependency
+/// rule allows (agent k at step m after agent k - 1 at step m), and returns every configuration.
+fn banded_run(s: &Scenario, agents: usize, steps: u64) -> Vec<Vec<f64>> {
+    let mut cores: Vec<BlockCore> = (0..agents)
+        .map(|k| BlockCore::new(s, agents, k).unwrap())
+        .collect();
+    let mut asm = Assembler::new(s, agents).unwrap();
+    let reference = Engine::new(s).unwrap();
+    // heads[k]: agent k's inner rings, last sent; tails[k]: its outer rings, last sent.
+    let mut heads: Vec<Vec<f64>> = cores
+        .iter()
+        .map(|c| vec![0.0; c.pack_inner_len()])
+        .collect();
+    let mut tails: Vec<Vec<f64>> = cores
+        .iter()
+        .map(|c| vec![0.0; c.pack_outer_len()])
+        .collect();
+    let mut out = Vec::new();
+    for m in 1..=steps {
+        let ds = reference.prescribed(m);
+        for k in 0..agents {
+            let (before, rest) = cores.split_at_mut(k);
+            let core = &mut rest[0];
+            if m > 1 && core.has_outer() {
+                core.apply_outer(&heads[k + 1]);
+            }
+            core.begin_step(m, &ds);
+            if core.has_inner() {
+                let _ = &before;
+                core.apply_inner(&tails[k - 1]);
+            }
+            core.compute_head();
+            core.pack_inner(&mut heads[k]);
+            core.compute_tail();
+            core.pack_outer(&mut tails[k]);
+            let mut block = vec![0.0; core.block_len()];
+            core.pack_block(&mut block);
+            asm.apply_block(k, &block);
+        }
+        let mut conf = Vec::new();
+        asm.positions_into(&ds, &mut conf);
+        out.push(conf);
+    }
+    out
+}
+
+fn engine_run(s: &Scenario, steps: u64) -> Vec<Vec<f64>> {
+    let mut e = Engine::new(s).unwrap();
+    (0..steps)
+        .map(|_| {
+            e.advance();
+            e.positions()
+        })
+        .collect()
+}
+
+/// Bit-identical, or the first differing step, cell and owning agent.
+fn assert_identical(
+    s: &Scenario,
+    agents: usize,
+    want: &[Vec<f64>],
+    got: &[Vec<f64>],
+) -> Result<(), TestCaseError> {
+    let n = s.size;
+    for (m, (w, g)) in want.iter().zip(got).enumerate() {
+        for (k, (a, b)) in w.iter().zip(g).enumerate() {
+            prop_assert!(
+                a.to_bits() == b.to_bits(),
+                "{agents} agents: step {} cell ({}, {}) differs: engine {a} bands {b}",
+                m + 1,
+                (k / 2) % n,
+                (k / 2) / n
+            );
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 192, ..ProptestConfig::default() })]
+
+    #[test]
+    fn bands_are_bit_identical_to_the_engine((s, steps) in scenario_strategy(), agents in 1usize..9) {
+        let depth = s.law.depth();
+        let grid = swarm_agents::Grid::new(s.size, depth).unwrap();
+        let fewest = s.leaders.iter().map(|l| swarm_agents::Rings::new(&grid, &l.cells).unwrap().max_ring() + 1).min().unwrap();
+        let agents = agents.min(fewest / depth).max(1);
+        assert_identical(&s, agents, &engine_run(&s, steps), &banded_run(&s, agents, steps))?;
+    }
+}
+
+#[test]
+fn bands_on_a_larger_lattice_with_eight_agents() {
+    use swarm_agents::{Law, LeaderSpec, Motion};
+    for law in [Law::FNI, Law::SNI, Law::MI] {
+        let s = Scenario {
+            size: 40,
+            law,
+            leaders: vec![
+                LeaderSpec {
+                    cells: vec![(39, 0)],
+                    motion: Motion::uniform(0.05, [1.0, -1.0], None).unwrap(),
+                },
+                LeaderSpec {
+                    cells: vec![(0, 39)],
+                    motion: Motion::uniform(0.05, [-1.0, 1.0], None).unwrap(),
+                },
+            ],
+        };
+        let want = engine_run(&s, 25);
+        for agents in [2, 3, 8] {
+            let got = banded_run(&s, agents, 25);
+            assert_identical(&s, agents, &want, &got).unwrap();
+        }
+    }
+}
+
+#[test]
+fn too_many_agents_is_a_clear_error() {
+    use swarm_agents::{Law, LeaderSpec, Motion};
+    let s = Scenario {
+        size: 4,
+        law: Law::MI,
+        leaders: vec![LeaderSpec {
+            cells: vec![(0, 0)],
+            motion: Motion::uniform(0.05, [1.0, -1.0], None).unwrap(),
+        }],
+    };
+    let err = BlockCore::new(&s, 3, 0).unwrap_err().to_string();
+    assert!(
+        err.contains("3 agents cannot share 4 rings") && err.contains("at most 2"),
+        "{err}"
+    );
+}
