@@ -29,6 +29,9 @@ pub mod kernel;
 pub mod lattice;
 pub mod law;
 pub mod motion;
+pub mod threads;
+pub mod transport;
+pub mod wire;
 
 pub use engine::{Engine, EngineState, VirtualView};
 pub use lattice::{Cell, Grid, Rings};

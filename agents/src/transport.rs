@@ -1,0 +1,364 @@
+//! The transport seen by an agent and by the coordinator, and the agent's step loop over it.
+//!
+//! Two implementations: [`crate::threads`] (agents as threads, crossbeam channels) and
+//! [`crate::shm`] (agents as processes, iceoryx2 zero-copy shared memory). Both pass the same
+//! conformance tests; the step loop [`run_agent`] and the law never know which one they use.
+
+use crate::band::BlockCore;
+use crate::wire::{Done, StepCmd, cmd};
+use std::time::{Duration, Instant};
+
+/// A transport failure, naming the peer where there is one.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// A peer stopped answering: it died or hung.
+    #[error("{peer} stopped answering (nothing for {waited:?} while waiting for {what})")]
+    PeerLost {
+        /// Who: "agent 3", "the coordinator", ...
+        peer: String,
+        /// What was awaited.
+        what: String,
+        /// How long.
+        waited: Duration,
+    },
+    /// A message for another step than expected arrived: a protocol bug.
+    #[error("{what}: expected step {expected}, got step {got}")]
+    OutOfOrder {
+        /// Which message.
+        what: String,
+        /// The step expected.
+        expected: u64,
+        /// The step received.
+        got: u64,
+    },
+    /// The run was cancelled (the coordinator said stop, or a signal arrived).
+    #[error("the run was cancelled")]
+    Cancelled,
+    /// The underlying transport failed.
+    #[error("{context}: {message}")]
+    Transport {
+        /// What was being done.
+        context: String,
+        /// The transport's own message.
+        message: String,
+    },
+}
+
+impl LinkError {
+    /// A transport error with context.
+    pub fn transport(context: impl Into<String>, err: impl std::fmt::Display) -> LinkError {
+        LinkError::Transport {
+            context: context.into(),
+            message: err.to_string(),
+        }
+    }
+}
+
+/// One agent's connections: to the coordinator, its two neighbours and the recorder.
+///
+/// Receivers hand the payload to a closure (zero-copy where the transport allows); senders let a
+/// closure fill the outgoing buffer in place (a loaned sample for shared memory).
+pub trait AgentLink {
+    /// Waits for the next command.
+    fn command(&mut self) -> Result<StepCmd, LinkError>;
+    /// Receives the inner neighbour's outer rings of `step`.
+    fn recv_inner(&mut self, step: u64, f: &mut dyn FnMut(&[f64])) -> Result<(), LinkError>;
+    /// Receives the outer neighbour's inner rings of `step`.
+    fn recv_outer(&mut self, step: u64, f: &mut dyn FnMut(&[f64])) -> Result<(), LinkError>;
+    /// Sends this agent's inner rings of `step` (`len` values) to the inner neighbour.
+    fn send_inner(
+        &mut self,
+        step: u64,
+        len: usize,
+        f: &mut dyn FnMut(&mut [f64]),
+    ) -> Result<(), LinkError>;
+    /// Sends this agent's outer rings of `step` (`len` values) to the outer neighbour.
+    fn send_outer(
+        &mut self,
+        step: u64,
+        len: usize,
+        f: &mut dyn FnMut(&mut [f64]),
+    ) -> Result<(), LinkError>;
+    /// Publishes this agent's block of `step` (`len` values) for the recorder.
+    fn send_block(
+        &mut self,
+        step: u64,
+        len: usize,
+        f: &mut dyn FnMut(&mut [f64]),
+    ) -> Result<(), LinkError>;
+    /// Reports a completed step.
+    fn done(&mut self, done: Done) -> Result<(), LinkError>;
+}
+
+/// What an agent did over a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AgentTotals {
+    /// Steps computed.
+    pub steps: u64,
+    /// Time computing, nanoseconds.
+    pub compute_ns: u64,
+    /// Time waiting for halos, nanoseconds.
+    pub wait_ns: u64,
+}
+
+/// The agent's loop: commands in, halos exchanged, blocks out, until a stop command.
+///
+/// The order of calls is the one [`crate::band`] prescribes; it is what lets consecutive steps
+/// pipeline across agents.
+pub fn run_agent(
+    core: &mut BlockCore,
+    link: &mut dyn AgentLink,
+    publish_blocks: bool,
+) -> Result<AgentTotals, LinkError> {
+    let mut totals = AgentTotals::default();
+    loop {
+        let c = link.command()?;
+        if c.kind == cmd::STOP {
+            return Ok(totals);
+        }
+        let step = c.step;
+        let mut wait = Duration::ZERO;
+        let started = Instant::now();
+        if step > 1 && core.has_outer() {
+            let t = Instant::now();
+            link.recv_outer(step - 1, &mut |m| core.apply_outer(m))?;
+            wait += t.elapsed();
+        }
+        core.begin_step(step, c.displacements());
+        if core.has_inner() {
+            let t = Instant::now();
+            link.recv_inner(step, &mut |m| core.apply_inner(m))?;
+            wait += t.elapsed();
+        }
+        core.compute_head();
+        if core.has_inner() {
+            let len = core.pack_inner_len();
+            link.send_inner(step, len, &mut |out| core.pack_inner(out))?;
+        }
+        core.compute_tail();
+        if core.has_outer() {
+            let len = core.pack_outer_len();
+            link.send_outer(step, len, &mut |out| core.pack_outer(out))?;
+        }
+        if publish_blocks {
+            let len = core.block_len();
+            link.send_block(step, len, &mut |out| core.pack_block(out))?;
+        }
+        let total = started.elapsed();
+        let done = Done {
+            agent: core.agent() as u32,
+            reserved: 0,
+            step,
+            compute_ns: (total - wait).as_nanos() as u64,
+            wait_ns: wait.as_nanos() as u64,
+        };
+        totals.steps += 1;
+        totals.compute_ns += done.compute_ns;
+        totals.wait_ns += done.wait_ns;
+        link.done(done)?;
+    }
+}
+
+/// The coordinator's connections to every agent (and, through them, their blocks).
+pub trait CoordinatorLink {
+    /// Sends a command to every agent.
+    fn broadcast(&mut self, cmd: &StepCmd) -> Result<(), LinkError>;
+    /// The next completion report, waiting at most `timeout`; `None` when none came.
+    fn next_done(&mut self, timeout: Duration) -> Result<Option<Done>, LinkError>;
+    /// Receives agent `agent`'s block of `step`, waiting at most `timeout`.
+    fn recv_block(
+        &mut self,
+        agent: usize,
+        step: u64,
+        timeout: Duration,
+        f: &mut dyn FnMut(&[f64]),
+    ) -> Result<bool, LinkError>;
+    /// Agents known to have died (their process or thread ended without a stop).
+    fn dead_agents(&mut self) -> Vec<usize>;
+}
+
+/// Why a driven run stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum DriveError {
+    /// An agent died (process killed, thread panicked, ...).
+    #[error("agent {agent} died during step {step}: {why}")]
+    AgentDied {
+        /// Which agent.
+        agent: usize,
+        /// The first step not completed.
+        step: u64,
+        /// What is known of the cause.
+        why: String,
+    },
+    /// No progress for too long, yet no agent is known dead.
+    #[error("no progress at step {step} for {waited:?} (agents alive but silent)")]
+    Hung {
+        /// The first step not completed.
+        step: u64,
+        /// How long.
+        waited: Duration,
+    },
+    /// A stop was requested (signal) before the last step.
+    #[error("stopped by request after step {completed}")]
+    Interrupted {
+        /// The last completed step.
+        completed: u64,
+    },
+    /// The transport failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The consumer of configurations (the log writer) failed.
+    #[error("writing step {step}: {message}")]
+    Sink {
+        /// The step being written.
+        step: u64,
+        /// The writer's message.
+        message: String,
+    },
+    /// The source of leader displacements failed (a live controller went away).
+    #[error("leader displacements for step {step}: {message}")]
+    Source {
+        /// The step.
+        step: u64,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// A completed step as the coordinator sees it.
+#[derive(Debug, Clone)]
+pub struct StepReport {
+    /// The step.
+    pub step: u64,
+    /// Each set's displacement.
+    pub ds: Vec<[f64; 2]>,
+    /// Per agent, compute time this step, nanoseconds.
+    pub compute_ns: Vec<u64>,
+    /// Per agent, halo wait time this step, nanoseconds.
+    pub wait_ns: Vec<u64>,
+}
+
+/// How the coordinator drives a run.
+#[derive(Debug, Clone, Copy)]
+pub struct DriveOptions {
+    /// Agents in the run.
+    pub agents: usize,
+    /// The steps to run, `first..=last`.
+    pub first: u64,
+    /// The last step.
+    pub last: u64,
+    /// How many steps may be commanded ahead of the last completed one (pipelining depth).
+    pub window: u64,
+    /// Whether blocks are collected (and configurations assembled).
+    pub collect: bool,
+    /// Declare the run hung after this long without progress.
+    pub hang_after: Duration,
+}
+
+/// Drives agents through steps `first..=last`: commands go out up to `window` steps ahead,
+/// completions come back, each completed step's blocks are assembled and handed to `sink`.
+///
+/// `source(m)` gives the sets' displacements for step `m` (it may block on a live controller);
+/// `stop()` is polled for a requested stop (a signal). A dead agent is noticed within the poll
+/// interval (50 ms) plus the transport's own check.
+pub fn drive(
+    link: &mut dyn CoordinatorLink,
+    opts: DriveOptions,
+    assembler: Option<&mut crate::band::Assembler>,
+    source: &mut dyn FnMut(u64) -> Result<Vec<[f64; 2]>, String>,
+    sink: &mut dyn FnMut(&StepReport, Option<&[f64]>) -> Result<(), String>,
+    stop: &dyn Fn() -> bool,
+) -> Result<u64, DriveError> {
+    let poll = Duration::from_millis(50);
+    let k = opts.agents;
+    let mut assembler = assembler;
+    let mut pending: std::collections::VecDeque<StepReport> = Default::default();
+    let mut counts: std::collections::VecDeque<usize> = Default::default();
+    let mut issued = opts.first - 1;
+    let mut completed = opts.first - 1;
+    let mut last_progress = Instant::now();
+    let mut conf = Vec::new();
+    let result = (|| {
+        while completed < opts.last {
+            if stop() {
+                return Err(DriveError::Interrupted { completed });
+            }
+            while issued < opts.last && issued < completed + opts.window {
+                let m = issued + 1;
+                let ds = source(m).map_err(|message| DriveError::Source { step: m, message })?;
+                link.broadcast(&StepCmd::step(m, &ds))?;
+                pending.push_back(StepReport {
+                    step: m,
+                    ds,
+                    compute_ns: vec![0; k],
+                    wait_ns: vec![0; k],
+                });
+                counts.push_back(0);
+                issued = m;
+            }
+            match link.next_done(poll)? {
+                Some(d) => {
+                    let at = (d.step - completed - 1) as usize;
+                    let report = pending.get_mut(at).ok_or(LinkError::OutOfOrder {
+                        what: format!("completion from agent {}", d.agent),
+                        expected: completed + 1,
+                        got: d.step,
+                    })?;
+                    report.compute_ns[d.agent as usize] = d.compute_ns;
+                    report.wait_ns[d.agent as usize] = d.wait_ns;
+                    counts[at] += 1;
+                }
+                None => {
+                    if let Some(&agent) = link.dead_agents().first() {
+                        return Err(DriveError::AgentDied {
+                            agent,
+                            step: completed + 1,
+                            why: "ended without a stop".into(),
+                        });
+                    }
+                    if last_progress.elapsed() > opts.hang_after {
+                        return Err(DriveError::Hung {
+                            step: completed + 1,
+                            waited: last_progress.elapsed(),
+                        });
+                    }
+                }
+            }
+            while counts.front() == Some(&k) {
+                counts.pop_front();
+                let report = pending.pop_front().expect("a report per count");
+                let m = report.step;
+                let positions = match assembler.as_deref_mut() {
+                    Some(asm) if opts.collect => {
+                        for agent in 0..k {
+                            let mut got = false;
+                            while !got {
+                                got = link.recv_block(agent, m, poll, &mut |b| {
+                                    asm.apply_block(agent, b)
+                                })?;
+                                if !got && link.dead_agents().contains(&agent) {
+                                    return Err(DriveError::AgentDied {
+                                        agent,
+                                        step: m,
+                                        why: "ended before its block arrived".into(),
+                                    });
+                                }
+                            }
+                        }
+                        asm.positions_into(&report.ds, &mut conf);
+                        Some(conf.as_slice())
+                    }
+                    _ => None,
+                };
+                sink(&report, positions)
+                    .map_err(|message| DriveError::Sink { step: m, message })?;
+                completed = m;
+                last_progress = Instant::now();
+            }
+        }
+        Ok(completed)
+    })();
+    // Stop every agent whatever happened; a dead one simply does not hear it.
+    let _ = link.broadcast(&StepCmd::stop());
+    result
+}
