@@ -416,4 +416,61 @@ impl Assembler {
             out.push((k / n) as f64 + u[1]);
         }
     }
+
+    /// The engine state these blocks make at `step` with the sets at `ds`: what
+    /// [`crate::Engine::state`] gives after the same step (ghosts are their sources' values).
+    pub fn state(&self, step: u64, ds: &[[f64; 2]]) -> crate::EngineState {
+        let g = &self.grid;
+        let n = g.size();
+        let ghosts = g.ghosts();
+        let fields = self
+            .fields
+            .iter()
+            .map(|(fx, fy)| {
+                let mut ux = vec![0.0; g.padded_cells()];
+                let mut uy = vec![0.0; g.padded_cells()];
+                for k in 0..n * n {
+                    let p = g.index((k % n) as isize, (k / n) as isize);
+                    ux[p] = fx[k];
+                    uy[p] = fy[k];
+                }
+                for &(gh, src) in &ghosts {
+                    ux[gh as usize] = ux[src as usize];
+                    uy[gh as usize] = uy[src as usize];
+                }
+                (ux, uy)
+            })
+            .collect();
+        crate::EngineState {
+            step,
+            fields,
+            leader_displacements: ds.to_vec(),
+        }
+    }
+
+    /// The fictitious cells as [`crate::Engine::ghost_positions`] gives them.
+    pub fn ghost_positions(&self, ds: &[[f64; 2]]) -> Vec<(i64, i64, f64, f64)> {
+        let g = &self.grid;
+        let n = g.size();
+        g.ghosts()
+            .into_iter()
+            .map(|(gh, src)| {
+                let (gi, gj) = g.coords(gh as usize);
+                let (si, sj) = g.coords(src as usize);
+                let k = sj as usize * n + si as usize;
+                let u = match self.leader_cells.binary_search_by_key(&k, |&(lk, _)| lk) {
+                    Ok(at) => ds[self.leader_cells[at].1],
+                    Err(_) => {
+                        let mut u = [self.fields[0].0[k], self.fields[0].1[k]];
+                        for (fx, fy) in &self.fields[1..] {
+                            u[0] += fx[k];
+                            u[1] += fy[k];
+                        }
+                        u
+                    }
+                };
+                (gi as i64, gj as i64, gi as f64 + u[0], gj as f64 + u[1])
+            })
+            .collect()
+    }
 }

@@ -256,7 +256,8 @@ pub struct DriveOptions {
 }
 
 /// Drives agents through steps `first..=last`: commands go out up to `window` steps ahead,
-/// completions come back, each completed step's blocks are assembled and handed to `sink`.
+/// completions come back, each completed step's blocks are collected into `assembler` and the
+/// step handed to `sink` (with the assembler, when collecting).
 ///
 /// `source(m)` gives the sets' displacements for step `m` (it may block on a live controller);
 /// `stop()` is polled for a requested stop (a signal). A dead agent is noticed within the poll
@@ -266,7 +267,7 @@ pub fn drive(
     opts: DriveOptions,
     assembler: Option<&mut crate::band::Assembler>,
     source: &mut dyn FnMut(u64) -> Result<Vec<[f64; 2]>, String>,
-    sink: &mut dyn FnMut(&StepReport, Option<&[f64]>) -> Result<(), String>,
+    sink: &mut dyn FnMut(&StepReport, Option<&crate::band::Assembler>) -> Result<(), String>,
     stop: &dyn Fn() -> bool,
 ) -> Result<u64, DriveError> {
     let poll = Duration::from_millis(50);
@@ -277,7 +278,6 @@ pub fn drive(
     let mut issued = opts.first - 1;
     let mut completed = opts.first - 1;
     let mut last_progress = Instant::now();
-    let mut conf = Vec::new();
     let result = (|| {
         while completed < opts.last {
             if stop() {
@@ -328,7 +328,7 @@ pub fn drive(
                 counts.pop_front();
                 let report = pending.pop_front().expect("a report per count");
                 let m = report.step;
-                let positions = match assembler.as_deref_mut() {
+                let assembled = match assembler.as_deref_mut() {
                     Some(asm) if opts.collect => {
                         for agent in 0..k {
                             let mut got = false;
@@ -345,12 +345,11 @@ pub fn drive(
                                 }
                             }
                         }
-                        asm.positions_into(&report.ds, &mut conf);
-                        Some(conf.as_slice())
+                        Some(&*asm)
                     }
                     _ => None,
                 };
-                sink(&report, positions)
+                sink(&report, assembled)
                     .map_err(|message| DriveError::Sink { step: m, message })?;
                 completed = m;
                 last_progress = Instant::now();

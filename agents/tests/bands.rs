@@ -10,6 +10,16 @@ use swarm_agents::{Engine, Scenario};
 /// Runs `agents` block cores in one thread, passing halos by hand in the order the dependency
 /// rule allows (agent k at step m after agent k - 1 at step m), and returns every configuration.
 fn banded_run(s: &Scenario, agents: usize, steps: u64) -> Vec<Vec<f64>> {
+    banded_run_with_states(s, agents, steps).0
+}
+
+type Ghosts = Vec<(i64, i64, f64, f64)>;
+
+fn banded_run_with_states(
+    s: &Scenario,
+    agents: usize,
+    steps: u64,
+) -> (Vec<Vec<f64>>, Vec<swarm_agents::EngineState>, Vec<Ghosts>) {
     let mut cores: Vec<BlockCore> = (0..agents)
         .map(|k| BlockCore::new(s, agents, k).unwrap())
         .collect();
@@ -25,6 +35,8 @@ fn banded_run(s: &Scenario, agents: usize, steps: u64) -> Vec<Vec<f64>> {
         .map(|c| vec![0.0; c.pack_outer_len()])
         .collect();
     let mut out = Vec::new();
+    let mut states = Vec::new();
+    let mut ghosts = Vec::new();
     for m in 1..=steps {
         let ds = reference.prescribed(m);
         for k in 0..agents {
@@ -49,8 +61,10 @@ fn banded_run(s: &Scenario, agents: usize, steps: u64) -> Vec<Vec<f64>> {
         let mut conf = Vec::new();
         asm.positions_into(&ds, &mut conf);
         out.push(conf);
+        states.push(asm.state(m, &ds));
+        ghosts.push(asm.ghost_positions(&ds));
     }
-    out
+    (out, states, ghosts)
 }
 
 fn engine_run(s: &Scenario, steps: u64) -> Vec<Vec<f64>> {
@@ -140,4 +154,31 @@ fn too_many_agents_is_a_clear_error() {
         err.contains("3 agents cannot share 4 rings") && err.contains("at most 2"),
         "{err}"
     );
+}
+
+#[test]
+fn assembled_state_and_ghosts_equal_the_engines() {
+    // What resume relies on: the state rebuilt from blocks is the engine's, bit for bit.
+    use swarm_agents::{Law, LeaderSpec, Motion};
+    let s = Scenario {
+        size: 12,
+        law: Law::MI,
+        leaders: vec![
+            LeaderSpec {
+                cells: vec![(11, 0)],
+                motion: Motion::uniform(0.05, [1.0, -1.0], None).unwrap(),
+            },
+            LeaderSpec {
+                cells: (0..12).map(|i| (i, 11)).collect(),
+                motion: Motion::uniform(0.02, [0.0, 1.0], None).unwrap(),
+            },
+        ],
+    };
+    let (_, states, ghosts) = banded_run_with_states(&s, 3, 7);
+    let mut e = Engine::new(&s).unwrap();
+    for (st, gh) in states.iter().zip(&ghosts) {
+        e.advance();
+        assert_eq!(&e.state(), st, "step {}", st.step);
+        assert_eq!(&e.ghost_positions(), gh, "ghosts at step {}", st.step);
+    }
 }

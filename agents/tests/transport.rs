@@ -39,8 +39,11 @@ fn threads_run(s: &Scenario, agents: usize, steps: u64, window: u64) -> Vec<Vec<
         opts,
         Some(&mut asm),
         &mut |m| Ok(engine.prescribed(m)),
-        &mut |_, conf| {
-            out.push(conf.expect("collected").to_vec());
+        &mut |report, asm| {
+            let mut conf = Vec::new();
+            asm.expect("collected")
+                .positions_into(&report.ds, &mut conf);
+            out.push(conf);
             Ok(())
         },
         &|| false,

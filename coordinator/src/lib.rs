@@ -1,1 +1,116 @@
-//! stub
+//! The coordinator of the swarm emulator: reads a scene, checks it, plans and runs it, and reads
+//! the logs back.
+//!
+//! - [`scene`] turns a TOML scene file into a checked [`scene::RunConfig`];
+//! - [`run`] plans the agents and drives a run, recording every configuration;
+//! - [`inspect`] reads logs back (`swarm export`, `swarm info`);
+//! - [`cli`] is the command line, [`run_cli`] what `main` calls.
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod inspect;
+pub mod run;
+pub mod scene;
+mod shm_run;
+
+use anyhow::Result;
+use cli::{Cli, Command, CompressionArg};
+use std::io::IsTerminal;
+
+/// How a command ended, for the exit code.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Outcome {
+    /// Everything asked for was done (exit 0).
+    Ok,
+    /// Finished, but with something missing: a run stopped early (its log is finished and
+    /// readable up to the last completed step), or a truncated log was read (exit 3).
+    Partial(String),
+}
+
+/// Runs one parsed command line.
+pub fn run_cli(cli: Cli) -> Result<Outcome> {
+    let stdout = &mut std::io::stdout().lock();
+    match cli.command {
+        Command::Run {
+            scene,
+            out,
+            steps,
+            no_record,
+            agents,
+            transport,
+            window,
+            compression,
+        } => {
+            let agents = match agents.as_str() {
+                "auto" => None,
+                n => Some(n.parse::<usize>().map_err(|_| {
+                    anyhow::anyhow!("--agents takes a number or `auto`, not `{n}`")
+                })?),
+            };
+            let req = run::RunRequest {
+                scene,
+                out,
+                steps,
+                record: !no_record,
+                agents,
+                transport,
+                window,
+                compression: match compression {
+                    CompressionArg::None => swarm_recorder::Compression::None,
+                    CompressionArg::Lz4 => swarm_recorder::Compression::Lz4,
+                    CompressionArg::Zstd => swarm_recorder::Compression::Zstd,
+                },
+                progress: std::io::stderr().is_terminal(),
+            };
+            let o = run::run(&req)?;
+            print_summary(stdout, &o)?;
+            Ok(match o.stopped {
+                Some(why) => Outcome::Partial(why),
+                None => Outcome::Ok,
+            })
+        }
+        Command::Export { log, step, ghosts } => {
+            let step = step
+                .parse::<inspect::StepSel>()
+                .map_err(anyhow::Error::msg)?;
+            Ok(inspect::export(&log, step, ghosts, stdout)?.map_or(Outcome::Ok, Outcome::Partial))
+        }
+        Command::Info { log } => {
+            Ok(inspect::info(&log, stdout)?.map_or(Outcome::Ok, Outcome::Partial))
+        }
+    }
+}
+
+fn print_summary(out: &mut dyn std::io::Write, o: &run::RunOutcome) -> Result<()> {
+    writeln!(out, "scene:      {}", o.name)?;
+    writeln!(out, "steps:      {} of {}", o.steps_done, o.steps_planned)?;
+    writeln!(out, "cells:      {}", o.cells)?;
+    let agents = if o.agents == 0 {
+        "none (single-process engine)".to_string()
+    } else {
+        format!("{} over {}", o.agents, o.transport)
+    };
+    writeln!(out, "agents:     {agents}")?;
+    writeln!(out, "wall time:  {:.3} s", o.wall.as_secs_f64())?;
+    writeln!(
+        out,
+        "throughput: {:.3e} cell updates/s",
+        o.updates_per_second()
+    )?;
+    let ms = |ns: u64| ns as f64 / 1e6;
+    writeln!(
+        out,
+        "time:       compute {:.1} ms, halo waits {:.1} ms (summed over agents), recording {:.1} ms",
+        ms(o.compute_ns),
+        ms(o.wait_ns),
+        o.write.as_secs_f64() * 1e3
+    )?;
+    match &o.out {
+        Some(p) => writeln!(out, "log:        {} ({} bytes)", p.display(), o.log_bytes)?,
+        None => writeln!(out, "log:        none (--no-record)")?,
+    }
+    if let Some(why) = &o.stopped {
+        writeln!(out, "stopped:    {why}")?;
+    }
+    Ok(())
+}

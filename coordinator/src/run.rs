@@ -1,0 +1,531 @@
+//! Running a scene: plan the agents, drive the steps, record every configuration.
+
+use crate::scene::{self, Limits, RunConfig};
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use swarm_agents::band::Assembler;
+use swarm_agents::threads::ThreadsCoordinator;
+use swarm_agents::transport::{DriveError, DriveOptions, StepReport, drive};
+use swarm_agents::{Engine, Grid, Rings, Scenario};
+use swarm_recorder::{Compression, LogHeader, LogWriter, StepInfo, WriterOptions};
+
+/// Fewest cells an agent should own: below this a step costs less than the halo exchange.
+pub const MIN_CELLS_PER_AGENT: usize = 128 * 128;
+
+/// How agents talk to each other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TransportKind {
+    /// One agent: the engine in the coordinator's process; more: shared memory.
+    Auto,
+    /// Agent processes over iceoryx2 shared memory.
+    Shm,
+    /// Agent threads in the coordinator's process, over crossbeam channels.
+    Threads,
+    /// The single-process engine, no agents.
+    Inline,
+}
+
+/// Everything `swarm run` was asked for.
+#[derive(Debug, Clone)]
+pub struct RunRequest {
+    /// The scene file.
+    pub scene: PathBuf,
+    /// Where the log goes; `None` for `./<scene stem>.mcap`.
+    pub out: Option<PathBuf>,
+    /// Override of the scene's `steps`.
+    pub steps: Option<u64>,
+    /// Whether to record at all.
+    pub record: bool,
+    /// Agents; `None` picks a count that fits the scene and the cores.
+    pub agents: Option<usize>,
+    /// The transport.
+    pub transport: TransportKind,
+    /// Steps commanded ahead of the last completed one.
+    pub window: u64,
+    /// Chunk compression of the log.
+    pub compression: Compression,
+    /// Show a progress bar on stderr (when it is a terminal).
+    pub progress: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// The scene's name.
+    pub name: String,
+    /// Steps asked for.
+    pub steps_planned: u64,
+    /// Steps completed (and recorded, when recording).
+    pub steps_done: u64,
+    /// True cells.
+    pub cells: usize,
+    /// Agents that ran (0 for the inline engine).
+    pub agents: usize,
+    /// The transport used.
+    pub transport: &'static str,
+    /// Wall time of the stepping, from the first command to the last configuration.
+    pub wall: Duration,
+    /// Summed over agents: computing, nanoseconds.
+    pub compute_ns: u64,
+    /// Summed over agents: waiting for halos, nanoseconds.
+    pub wait_ns: u64,
+    /// Time spent assembling and writing the log, in the coordinator.
+    pub write: Duration,
+    /// The log, if one was written.
+    pub out: Option<PathBuf>,
+    /// Bytes of the log.
+    pub log_bytes: u64,
+    /// Why the run stopped before its last step, if it did; the log is finished regardless.
+    pub stopped: Option<String>,
+}
+
+impl RunOutcome {
+    /// Cell updates per second of wall time.
+    pub fn updates_per_second(&self) -> f64 {
+        (self.cells as f64 * self.steps_done as f64) / self.wall.as_secs_f64().max(1e-9)
+    }
+}
+
+/// Number of agents that fits `scenario` on this machine: one per core while every agent keeps
+/// at least [`MIN_CELLS_PER_AGENT`] cells, never more than the rings allow.
+pub fn auto_agents(scenario: &Scenario) -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let by_cells = (scenario.size * scenario.size / MIN_CELLS_PER_AGENT).max(1);
+    cores.min(by_cells).min(max_agents(scenario)).max(1)
+}
+
+/// The most agents the rings of `scenario` allow (each band at least the law's depth).
+pub fn max_agents(scenario: &Scenario) -> usize {
+    let depth = scenario.law.depth();
+    let Ok(grid) = Grid::new(scenario.size, depth) else {
+        return 1;
+    };
+    scenario
+        .leaders
+        .iter()
+        .filter_map(|l| Rings::new(&grid, &l.cells).ok())
+        .map(|r| (r.max_ring() + 1) / depth)
+        .min()
+        .unwrap_or(1)
+        .max(1)
+}
+
+/// The log's default path: `./<scene stem>.mcap`.
+pub fn default_out(scene: &Path) -> PathBuf {
+    let stem = scene
+        .file_stem()
+        .map_or_else(|| "swarm".into(), |s| s.to_string_lossy().into_owned());
+    PathBuf::from(format!("{stem}.mcap"))
+}
+
+/// The header a log of `config` starts with.
+pub fn log_header(config: &RunConfig, steps: u64) -> LogHeader {
+    let s = &config.scenario;
+    LogHeader {
+        scene_name: config.name.clone(),
+        scene_path: config.path.display().to_string(),
+        scene_text: config.text.clone(),
+        program_version: env!("CARGO_PKG_VERSION").to_string(),
+        size: s.size as u32,
+        sets: s.leaders.len() as u32,
+        law: s.law.name(),
+        depth: s.law.depth() as u32,
+        steps_planned: steps,
+        step_ns: config.record.step_ns,
+        record_ghosts: config.record.ghosts,
+        record_virtual: config.record.virtual_configs,
+        approximate: Vec::new(),
+    }
+}
+
+/// The recording side of a run: the log writer and what it needs to checkpoint.
+pub struct Recording {
+    writer: LogWriter,
+    write_time: Duration,
+}
+
+impl std::fmt::Debug for Recording {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recording")
+            .field("path", &self.writer.path())
+            .finish()
+    }
+}
+
+impl Recording {
+    /// Creates the log and writes `C(0)`.
+    pub fn create(
+        path: &Path,
+        header: &LogHeader,
+        compression: Compression,
+        initial: &Engine,
+    ) -> Result<Recording> {
+        let opts = WriterOptions {
+            compression,
+            ..WriterOptions::default()
+        };
+        let mut writer = LogWriter::create(path, header, &opts)
+            .with_context(|| format!("creating the log {}", path.display()))?;
+        writer.write_configuration(0, &initial.positions())?;
+        writer.write_step_info(&StepInfo {
+            step: 0,
+            leader_displacements: initial.leader_displacements(),
+            compute_ns: vec![],
+            wait_ns: vec![],
+        })?;
+        if header.record_ghosts {
+            writer.write_ghosts(0, &initial.ghost_positions())?;
+        }
+        writer.write_state(&initial.state())?;
+        writer.end_step(0)?;
+        Ok(Recording {
+            writer,
+            write_time: Duration::ZERO,
+        })
+    }
+
+    /// Records one completed step. `state` is asked for only when a checkpoint is due (the
+    /// chunk is about to close, or this is the `last` step of the run).
+    pub fn step(
+        &mut self,
+        last: bool,
+        report: &StepReport,
+        positions: &[f64],
+        ghosts: Option<Vec<(i64, i64, f64, f64)>>,
+        state: &mut dyn FnMut() -> swarm_agents::EngineState,
+    ) -> Result<()> {
+        let t = Instant::now();
+        let m = report.step;
+        self.writer.write_configuration(m, positions)?;
+        self.writer.write_step_info(&StepInfo {
+            step: m,
+            leader_displacements: report.ds.clone(),
+            compute_ns: report.compute_ns.clone(),
+            wait_ns: report.wait_ns.clone(),
+        })?;
+        if let Some(g) = ghosts {
+            self.writer.write_ghosts(m, &g)?;
+        }
+        if last || self.writer.chunk_due(m) {
+            self.writer.write_state(&state())?;
+        }
+        self.writer.end_step(m)?;
+        self.write_time += t.elapsed();
+        Ok(())
+    }
+
+    /// Records a virtual configuration of step `step`.
+    pub fn virtual_config(
+        &mut self,
+        step: u64,
+        set: usize,
+        ring: usize,
+        positions: &[f64],
+    ) -> Result<()> {
+        self.writer
+            .write_virtual(step, set as u32, ring as u32, positions)?;
+        Ok(())
+    }
+
+    /// Writes the summary.
+    pub fn finish(self) -> Result<(u64, Duration)> {
+        let t = Instant::now();
+        let summary = self.writer.finish()?;
+        Ok((summary.bytes, self.write_time + t.elapsed()))
+    }
+}
+
+/// A flag raised by SIGINT or SIGTERM.
+pub fn stop_flag() -> Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&flag))
+            .context("installing the signal handler")?;
+    }
+    Ok(flag)
+}
+
+fn progress_bar(enabled: bool, steps: u64) -> indicatif::ProgressBar {
+    if !enabled || steps < 2 {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(steps),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] step {pos}/{len} ({per_sec}, eta {eta})",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+/// Runs a scene end to end. Bad input fails before anything starts; a run stopped early (an
+/// agent died, a signal) still finishes its log and says so in [`RunOutcome::stopped`].
+pub fn run(req: &RunRequest) -> Result<RunOutcome> {
+    let config = scene::load(&req.scene, &Limits::of_this_machine())?;
+    let steps = req.steps.unwrap_or(config.steps);
+    let scenario = &config.scenario;
+    let agents = match req.agents {
+        Some(0) => bail!("--agents must be at least 1"),
+        Some(n) => {
+            let most = max_agents(scenario);
+            if n > most {
+                bail!(
+                    "{}: {n} agents do not fit this scene: its rings allow at most {most} (each agent needs at least {} rings)",
+                    req.scene.display(),
+                    scenario.law.depth()
+                );
+            }
+            n
+        }
+        None => auto_agents(scenario),
+    };
+    let transport = match req.transport {
+        TransportKind::Auto if agents == 1 && req.agents.is_none() => TransportKind::Inline,
+        TransportKind::Auto => TransportKind::Shm,
+        t => t,
+    };
+    if transport == TransportKind::Inline && agents > 1 {
+        bail!("--transport inline runs one engine; it cannot have {agents} agents");
+    }
+    if config.record.virtual_configs && transport != TransportKind::Inline && req.record {
+        bail!(
+            "{}: [record] virtual = true is recorded by the single-process engine only; run with --transport inline",
+            req.scene.display()
+        );
+    }
+    if scenario.leaders.iter().any(|l| l.motion.is_live()) && transport != TransportKind::Shm {
+        bail!(
+            "{}: a live motion takes its displacements over shared memory; run with --transport shm",
+            req.scene.display()
+        );
+    }
+    let out = req
+        .record
+        .then(|| req.out.clone().unwrap_or_else(|| default_out(&req.scene)));
+    let engine = Engine::new(scenario).context("building the engine")?;
+    let mut recording = match &out {
+        Some(path) => Some(Recording::create(
+            path,
+            &log_header(&config, steps),
+            req.compression,
+            &engine,
+        )?),
+        None => None,
+    };
+    let stop = stop_flag()?;
+    let bar = progress_bar(req.progress, steps);
+    let mut outcome = RunOutcome {
+        name: config.name.clone(),
+        steps_planned: steps,
+        steps_done: 0,
+        cells: scenario.size * scenario.size,
+        agents: if transport == TransportKind::Inline {
+            0
+        } else {
+            agents
+        },
+        transport: match transport {
+            TransportKind::Inline => "inline",
+            TransportKind::Threads => "threads",
+            _ => "shm",
+        },
+        wall: Duration::ZERO,
+        compute_ns: 0,
+        wait_ns: 0,
+        write: Duration::ZERO,
+        out: out.clone(),
+        log_bytes: 0,
+        stopped: None,
+    };
+    let started = Instant::now();
+    match transport {
+        TransportKind::Inline => run_inline(
+            engine,
+            steps,
+            recording.as_mut(),
+            &config,
+            &stop,
+            &bar,
+            &mut outcome,
+        )?,
+        _ => run_agents(
+            &config,
+            &req.scene,
+            agents,
+            transport,
+            req.window,
+            steps,
+            recording.as_mut(),
+            &stop,
+            &bar,
+            &mut outcome,
+        )?,
+    };
+    outcome.wall = started.elapsed();
+    bar.finish_and_clear();
+    if let Some(rec) = recording {
+        let (bytes, write) = rec.finish().context("finishing the log")?;
+        outcome.log_bytes = bytes;
+        outcome.write = write;
+    }
+    Ok(outcome)
+}
+
+fn run_inline(
+    mut engine: Engine,
+    steps: u64,
+    mut recording: Option<&mut Recording>,
+    config: &RunConfig,
+    stop: &AtomicBool,
+    bar: &indicatif::ProgressBar,
+    outcome: &mut RunOutcome,
+) -> Result<()> {
+    let mut positions = Vec::new();
+    let mut virtual_buf = Vec::new();
+    let mut failure: Option<anyhow::Error> = None;
+    for m in 1..=steps {
+        if stop.load(Ordering::Relaxed) {
+            outcome.stopped = Some(format!("stopped by a signal after step {}", m - 1));
+            break;
+        }
+        let ds = engine.prescribed(m);
+        let t = Instant::now();
+        match recording.as_deref_mut() {
+            Some(rec) if config.record.virtual_configs => {
+                let mut obs = |v: swarm_agents::VirtualView<'_>| {
+                    if failure.is_none() {
+                        v.positions_into(&mut virtual_buf);
+                        if let Err(e) = rec.virtual_config(m, v.set, v.ring, &virtual_buf) {
+                            failure = Some(e);
+                        }
+                    }
+                };
+                engine.advance_with(&ds, Some(&mut obs));
+            }
+            _ => engine.advance_with(&ds, None),
+        }
+        if let Some(e) = failure.take() {
+            return Err(e.context(format!("recording step {m}")));
+        }
+        outcome.compute_ns += t.elapsed().as_nanos() as u64;
+        if let Some(rec) = recording.as_deref_mut() {
+            engine.positions_into(&mut positions);
+            let report = StepReport {
+                step: m,
+                ds,
+                compute_ns: vec![t.elapsed().as_nanos() as u64],
+                wait_ns: vec![0],
+            };
+            let ghosts = config.record.ghosts.then(|| engine.ghost_positions());
+            rec.step(m == steps, &report, &positions, ghosts, &mut || {
+                engine.state()
+            })
+            .with_context(|| format!("recording step {m}"))?;
+        }
+        outcome.steps_done = m;
+        bar.set_position(m);
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_agents(
+    config: &RunConfig,
+    scene_path: &Path,
+    agents: usize,
+    transport: TransportKind,
+    window: u64,
+    steps: u64,
+    mut recording: Option<&mut Recording>,
+    stop: &Arc<AtomicBool>,
+    bar: &indicatif::ProgressBar,
+    outcome: &mut RunOutcome,
+) -> Result<()> {
+    let scenario = &config.scenario;
+    let collect = recording.is_some();
+    let reference = Engine::new(scenario)?;
+    let mut assembler = Assembler::new(scenario, agents)?;
+    let opts = DriveOptions {
+        agents,
+        first: 1,
+        last: steps,
+        window: window.max(1),
+        collect,
+        hang_after: Duration::from_secs(30),
+    };
+    let mut source = |m: u64| Ok(reference.prescribed(m));
+    let ghosts_wanted = config.record.ghosts;
+    let mut positions = Vec::new();
+    let mut sink = |report: &StepReport, asm: Option<&Assembler>| -> Result<(), String> {
+        outcome.compute_ns += report.compute_ns.iter().sum::<u64>();
+        outcome.wait_ns += report.wait_ns.iter().sum::<u64>();
+        outcome.steps_done = report.step;
+        bar.set_position(report.step);
+        if let (Some(rec), Some(asm)) = (recording.as_deref_mut(), asm) {
+            asm.positions_into(&report.ds, &mut positions);
+            let ghosts = ghosts_wanted.then(|| asm.ghost_positions(&report.ds));
+            rec.step(
+                report.step == steps,
+                report,
+                &positions,
+                ghosts,
+                &mut || asm.state(report.step, &report.ds),
+            )
+            .map_err(|e| format!("{e:#}"))?;
+        }
+        Ok(())
+    };
+    let stop_fn = || stop.load(Ordering::Relaxed);
+    let result = match transport {
+        TransportKind::Threads => {
+            let mut link =
+                ThreadsCoordinator::spawn(scenario, agents, collect, opts.window as usize)?;
+            let r = drive(
+                &mut link,
+                opts,
+                Some(&mut assembler),
+                &mut source,
+                &mut sink,
+                &stop_fn,
+            );
+            let _ = link.join();
+            r
+        }
+        _ => {
+            let _ = scene_path;
+            crate::shm_run::drive_shm(
+                config,
+                agents,
+                opts,
+                &mut assembler,
+                &mut source,
+                &mut sink,
+                &stop_fn,
+            )?
+        }
+    };
+    match result {
+        Ok(_) => {}
+        Err(DriveError::Interrupted { completed }) => {
+            outcome.stopped = Some(format!("stopped by a signal after step {completed}"));
+        }
+        Err(DriveError::AgentDied { agent, step, why }) => {
+            outcome.stopped = Some(format!(
+                "agent {agent} died during step {step} ({why}); the log holds steps 0..={}",
+                step - 1
+            ));
+        }
+        Err(e) => {
+            return Err(anyhow::Error::new(e).context(format!("after step {}", outcome.steps_done)));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,179 @@
+//! Scene files: TOML read in two phases into a checked [`RunConfig`].
+//!
+//! Phase 1 deserializes the text (unknown keys and wrong types are errors, with line and column).
+//! Phase 2 validates the values into a [`swarm_agents::Scenario`] using the model's own
+//! constructors, so each rule lives in one place, and locates every error at the offending value.
+//! Nothing proportional to the lattice is allocated before the memory check against [`Limits`].
+//!
+//! ```toml
+//! name = "Pull at the bottom-right vertex"
+//! size = 21               # elements per side, cells (i, j) with 0 <= i, j < size
+//! law = "fni"             # "fni" | "sni" | "mi" | { first = 1.0, second = 0.5 }
+//! steps = 1000
+//!
+//! [[leaders]]             # one entry = one leader set; several entries are superposed
+//! cells = [[20, 0]]       # or side = "bottom" | "top" | "left" | "right", or rect = [[i0, j0], [i1, j1]]
+//! motion = { kind = "uniform", speed = 0.01, direction = [1.0, -1.0] }
+//!
+//! [record]                # optional
+//! virtual = false         # also record virtual configurations V0..VR of every step
+//! ghosts = false          # also record the fictitious cells
+//! step_ns = 10000000      # nominal step duration for log time, default 10 ms
+//! ```
+//!
+//! Motions (`d(m)` is the set's displacement after step `m`, in lattice units):
+//! `{ kind = "uniform", speed, direction, until? }`,
+//! `{ kind = "accelerated", v0, a, direction, until? }`,
+//! `{ kind = "waypoints", points = [[step, dx, dy], ...] }` or `{ kind = "waypoints", file = "w.csv" }`
+//! (CSV with the header `step,dx,dy`, relative to the scene file's directory), and
+//! `{ kind = "live" }`. See [`swarm_agents::Motion`] for the formulas.
+//!
+//! ```
+//! use std::path::Path;
+//! use swarm_coordinator::scene::{parse_str, Limits};
+//!
+//! let text = r#"
+//! size = 5
+//! law = "mi"
+//! steps = 10
+//! [[leaders]]
+//! side = "left"
+//! motion = { kind = "uniform", speed = 0.1, direction = [-1, 0] }
+//! "#;
+//! let config = parse_str(text, Path::new("scenes/pull.toml"), &Limits::of_this_machine())?;
+//! assert_eq!(config.name, "pull");
+//! assert_eq!(config.scenario.leaders[0].cells.len(), 5);
+//!
+//! let bad = text.replace("size = 5", "size = 1");
+//! let error = parse_str(&bad, Path::new("scenes/pull.toml"), &Limits::of_this_machine()).unwrap_err();
+//! assert_eq!(error.to_string(), "scenes/pull.toml:2:8: size: size must be at least 2 (got 1)");
+//! # Ok::<(), swarm_coordinator::scene::SceneError>(())
+//! ```
+
+mod error;
+mod raw;
+mod validate;
+mod waypoints;
+
+use std::path::{Path, PathBuf};
+
+pub use error::SceneError;
+
+/// What a run records besides the true cells' positions at every step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RecordOptions {
+    /// Also record the virtual configurations `V0..VR` of every step (`virtual` in the file).
+    pub virtual_configs: bool,
+    /// Also record the fictitious cells.
+    pub ghosts: bool,
+    /// Nominal duration of one step in the log's time base, nanoseconds (> 0).
+    pub step_ns: u64,
+}
+
+impl Default for RecordOptions {
+    /// Nothing extra, 10 ms per step.
+    fn default() -> Self {
+        RecordOptions {
+            virtual_configs: false,
+            ghosts: false,
+            step_ns: 10_000_000,
+        }
+    }
+}
+
+/// A checked scene, ready to run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunConfig {
+    /// The scene's name (`name`, or the file stem when absent).
+    pub name: String,
+    /// The scene file.
+    pub path: PathBuf,
+    /// The scene file's text, as read (kept so a recording can embed it).
+    pub text: String,
+    /// Lattice, law and leader sets, valid for [`swarm_agents::Engine::new`].
+    pub scenario: swarm_agents::Scenario,
+    /// Number of steps to run.
+    pub steps: u64,
+    /// What to record.
+    pub record: RecordOptions,
+}
+
+/// Resources a run may use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Bytes of memory the engine state may take.
+    pub max_bytes: u128,
+}
+
+impl Limits {
+    /// Assumed when `/proc/meminfo` cannot be read: 8 GiB.
+    const FALLBACK_BYTES: u128 = 8 << 30;
+
+    /// Three quarters of this machine's available memory (`MemAvailable`, else `MemTotal`, from
+    /// `/proc/meminfo`; 8 GiB when that cannot be read). The quarter left is headroom for the
+    /// recorder, the page cache and everything else running.
+    pub fn of_this_machine() -> Limits {
+        let bytes = std::fs::read_to_string("/proc/meminfo")
+            .ok()
+            .and_then(|text| meminfo_bytes(&text))
+            .unwrap_or(Self::FALLBACK_BYTES);
+        Limits {
+            max_bytes: bytes - bytes / 4,
+        }
+    }
+}
+
+/// `MemAvailable`, else `MemTotal`, in bytes, from the text of `/proc/meminfo`.
+fn meminfo_bytes(text: &str) -> Option<u128> {
+    let field = |name: &str| {
+        text.lines().find_map(|line| {
+            let rest = line.strip_prefix(name)?.strip_prefix(':')?;
+            let kib = rest
+                .trim()
+                .strip_suffix("kB")?
+                .trim()
+                .parse::<u128>()
+                .ok()?;
+            Some(kib * 1024)
+        })
+    };
+    field("MemAvailable").or_else(|| field("MemTotal"))
+}
+
+/// Reads the scene file at `path` and checks it (see [`parse_str`]).
+pub fn load(path: &Path, limits: &Limits) -> Result<RunConfig, SceneError> {
+    let text = std::fs::read_to_string(path).map_err(|e| SceneError {
+        path: path.to_path_buf(),
+        line: None,
+        column: None,
+        field: None,
+        message: format!("cannot read the scene file: {e}"),
+    })?;
+    parse_str(&text, path, limits)
+}
+
+/// Parses and checks scene `text`. `path` names the scene in errors, gives the default name
+/// (its file stem) and is where relative waypoint files are looked up from (its directory).
+pub fn parse_str(text: &str, path: &Path, limits: &Limits) -> Result<RunConfig, SceneError> {
+    let source = error::Source { path, text };
+    let raw: raw::RawScene = toml::from_str(text).map_err(|e| source.from_toml(&e))?;
+    validate::validate(raw, &source, limits)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn meminfo_prefers_available_then_total() {
+        let both = "MemTotal:       16000000 kB\nMemFree: 1 kB\nMemAvailable:    8000000 kB\n";
+        assert_eq!(meminfo_bytes(both), Some(8_000_000 * 1024));
+        assert_eq!(meminfo_bytes("MemTotal: 2 kB\n"), Some(2048));
+        assert_eq!(meminfo_bytes("nonsense"), None);
+    }
+
+    #[test]
+    fn this_machine_has_some_memory() {
+        assert!(Limits::of_this_machine().max_bytes > 0);
+    }
+}
