@@ -238,6 +238,12 @@ pub struct StepReport {
     pub wait_ns: Vec<u64>,
 }
 
+/// Where [`drive`] hands each completed step, with the assembled blocks when collecting.
+pub type StepSink<'a> = dyn FnMut(&StepReport, Option<&crate::band::Assembler>) -> Result<(), String> + 'a;
+
+/// Where [`drive`] takes each step's leader displacements from.
+pub type StepSource<'a> = dyn FnMut(u64) -> Result<Vec<[f64; 2]>, String> + 'a;
+
 /// How the coordinator drives a run.
 #[derive(Debug, Clone, Copy)]
 pub struct DriveOptions {
@@ -266,8 +272,8 @@ pub fn drive(
     link: &mut dyn CoordinatorLink,
     opts: DriveOptions,
     assembler: Option<&mut crate::band::Assembler>,
-    source: &mut dyn FnMut(u64) -> Result<Vec<[f64; 2]>, String>,
-    sink: &mut dyn FnMut(&StepReport, Option<&crate::band::Assembler>) -> Result<(), String>,
+    source: &mut StepSource<'_>,
+    sink: &mut StepSink<'_>,
     stop: &dyn Fn() -> bool,
 ) -> Result<u64, DriveError> {
     let poll = Duration::from_millis(50);

@@ -156,7 +156,7 @@ pub fn load(path: &Path, limits: &Limits) -> Result<RunConfig, SceneError> {
 /// (its file stem) and is where relative waypoint files are looked up from (its directory).
 pub fn parse_str(text: &str, path: &Path, limits: &Limits) -> Result<RunConfig, SceneError> {
     let source = error::Source { path, text };
-    let raw: raw::RawScene = toml::from_str(text).map_err(|e| source.from_toml(&e))?;
+    let raw: raw::RawScene = toml::from_str(text).map_err(|e| source.toml_error(&e))?;
     validate::validate(raw, &source, limits)
 }
 

@@ -80,7 +80,6 @@ fn rejects_at(text: &str, needle: &str, nth: usize, field: &str, words: &[&str])
     let e = reject(text);
     let (line, column) = position(text, needle, nth);
     let shown = e.to_string();
-    eprintln!("SHOWN {shown}");
     let prefix = format!("{PATH}:{line}:{column}: {field}: ");
     assert!(
         shown.starts_with(&prefix),
@@ -474,7 +473,7 @@ fn non_finite_acceleration() {
         "-inf",
         0,
         "leaders[0].motion.a",
-        &["a must be finite", "-inf"],
+        &["a must be finite (got -inf)"],
     );
 }
 
@@ -557,7 +556,13 @@ fn key_of_another_motion_kind() {
 #[test]
 fn missing_motion_key() {
     let text = moving("{ kind = \"accelerated\", v0 = 0.1, direction = [1, 0] }");
-    rejects_at(&text, "{ kind", 0, "leaders[0].motion", &["needs `a`"]);
+    rejects_at(
+        &text,
+        "{ kind",
+        0,
+        "leaders[0].motion",
+        &["an accelerated motion needs `a`"],
+    );
 }
 
 #[test]
@@ -604,7 +609,7 @@ fn malformed_inline_waypoint() {
         "[1, 1, nan]",
         0,
         "leaders[0].motion.points[0]",
-        &["waypoint displacement"],
+        &["waypoint displacement must be finite (got [1, NaN])"],
     );
 }
 
@@ -720,7 +725,8 @@ fn example_parses_into_the_expected_scenario() {
 fn sides_and_rects_expand_to_their_cells() {
     let n = 6u32;
     let all: Vec<(u32, u32)> = (0..n).flat_map(|j| (0..n).map(move |i| (i, j))).collect();
-    let cases: [(&str, fn(u32, u32) -> bool); 5] = [
+    type Inside = fn(u32, u32) -> bool;
+    let cases: [(&str, Inside); 5] = [
         ("side = \"bottom\"", |_, j| j == 0),
         ("side = \"top\"", |_, j| j == 5),
         ("side = \"left\"", |i, _| i == 0),
@@ -950,7 +956,11 @@ fn malformed_waypoint_file() {
         ("step,dx,dy\n-1,0,0\n", 2, "not a non-negative integer"),
         ("dx,dy,step\n1,0,0\n", 1, "header `step,dx,dy`"),
         ("step,dx,dy\n4,0,0\n\n4,1,1\n", 4, "waypoint 1 has step 4"),
-        ("step,dx,dy\n1,0,0\n2,inf,0\n", 3, "waypoint displacement"),
+        (
+            "step,dx,dy\n1,0,0\n2,inf,0\n",
+            3,
+            "waypoint displacement must be finite (got [inf, 0])",
+        ),
     ];
     for (contents, csv_line, words) in cases {
         dir.write("bad.csv", contents);

@@ -81,7 +81,7 @@ impl Source<'_> {
     }
 
     /// A phase-1 error from the TOML deserializer, with the field found from its span.
-    pub fn from_toml(&self, error: &toml::de::Error) -> SceneError {
+    pub fn toml_error(&self, error: &toml::de::Error) -> SceneError {
         let span = error.span();
         let field = span.as_ref().and_then(|span| {
             // The document parsed far enough to fail on a value, or it failed on syntax; in the

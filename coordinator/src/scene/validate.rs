@@ -306,8 +306,8 @@ fn leader_cells(
                     rect.span(),
                     &field,
                     format!(
-                        "a rect is 2 corners [[i0, j0], [i1, j1]] (got {} values)",
-                        rect.get_ref().len()
+                        "a rect is 2 corners [[i0, j0], [i1, j1]] (got {})",
+                        values(rect.get_ref().len())
                     ),
                 ));
             };
@@ -349,8 +349,8 @@ fn cell_in(
             raw.span(),
             field,
             format!(
-                "a cell is 2 integers [i, j] (got {} values)",
-                raw.get_ref().len()
+                "a cell is 2 integers [i, j] (got {})",
+                values(raw.get_ref().len())
             ),
         ));
     };
@@ -458,26 +458,37 @@ fn motion(set: usize, raw: &Spanned<RawMotion>, src: &Source<'_>) -> Result<Moti
             return Err(src.at(
                 span.clone(),
                 &field(key),
-                format!("`{key}` does not apply to a {kind} motion ({takes})"),
+                format!(
+                    "`{key}` does not apply to {} {kind} motion ({takes})",
+                    article(kind)
+                ),
             ));
         }
     }
     for key in required {
         if keys.iter().any(|(k, span)| k == key && span.is_none()) {
-            return Err(src.at(raw.span(), &base, format!("a {kind} motion needs `{key}`")));
+            return Err(src.at(
+                raw.span(),
+                &base,
+                format!("{} {kind} motion needs `{key}`", article(kind)),
+            ));
         }
     }
 
     // Maps the model's complaint about a number to the key holding it.
     let model_error = |e: ModelError| {
-        let key = match &e {
-            ModelError::BadNumber { field, .. } => *field,
-            ModelError::BadDirection { .. } => "direction",
-            _ => "",
+        let (key, message) = match &e {
+            // The model's message says "non-negative", which `a` need not be.
+            ModelError::BadNumber { field: "a", value } => {
+                ("a", format!("a must be finite (got {value})"))
+            }
+            ModelError::BadNumber { field, .. } => (*field, e.to_string()),
+            ModelError::BadDirection { .. } => ("direction", e.to_string()),
+            _ => ("", e.to_string()),
         };
         match keys.iter().find(|(k, _)| *k == key) {
-            Some((k, Some(span))) => src.at(span.clone(), &field(k), e.to_string()),
-            _ => src.at(raw.span(), &base, e.to_string()),
+            Some((k, Some(span))) => src.at(span.clone(), &field(k), message),
+            _ => src.at(raw.span(), &base, message),
         }
     };
     let number = |v: &Option<Spanned<f64>>| *v.as_ref().expect("required key").get_ref();
@@ -521,8 +532,8 @@ fn direction(m: &RawMotion, field: &str, src: &Source<'_>) -> Result<[f64; 2], S
             raw.span(),
             field,
             format!(
-                "direction must be 2 numbers [dx, dy] (got {} values)",
-                other.len()
+                "direction must be 2 numbers [dx, dy] (got {})",
+                values(other.len())
             ),
         )),
     }
@@ -545,8 +556,8 @@ fn inline_waypoints(
         let at = |message: String| src.at(point.span(), &format!("{field}[{index}]"), message);
         let [step, dx, dy] = &point.get_ref()[..] else {
             return Err(at(format!(
-                "a waypoint is [step, dx, dy] (got {} values)",
-                point.get_ref().len()
+                "a waypoint is [step, dx, dy] (got {})",
+                values(point.get_ref().len())
             )));
         };
         let step = match step {
@@ -565,10 +576,10 @@ fn inline_waypoints(
         points.push((step, [number("dx", dx)?, number("dy", dy)?]));
     }
     Motion::waypoints(points.clone()).map_err(|e| {
-        let index = bad_waypoint(&e, &points);
+        let (index, message) = bad_waypoint(&e, &points);
         match raw.get_ref().get(index) {
-            Some(point) => src.at(point.span(), &format!("{field}[{index}]"), e.to_string()),
-            None => src.at(raw.span(), field, e.to_string()),
+            Some(point) => src.at(point.span(), &format!("{field}[{index}]"), message),
+            None => src.at(raw.span(), field, message),
         }
     })
 }
@@ -582,24 +593,49 @@ fn file_waypoints(
     let path = dir.join(raw.get_ref());
     let rows = waypoints::read(&path).map_err(|message| src.at(raw.span(), field, message))?;
     Motion::waypoints(rows.points.clone()).map_err(|e| {
-        let index = bad_waypoint(&e, &rows.points);
+        let (index, message) = bad_waypoint(&e, &rows.points);
         let line = rows
             .lines
             .get(index)
             .map_or(String::new(), |l| format!(":{l}"));
-        src.at(raw.span(), field, format!("{}{line}: {e}", path.display()))
+        src.at(
+            raw.span(),
+            field,
+            format!("{}{line}: {message}", path.display()),
+        )
     })
 }
 
-/// Index of the waypoint `Motion::waypoints` rejected.
-fn bad_waypoint(e: &ModelError, points: &[(u64, [f64; 2])]) -> usize {
-    match e {
-        ModelError::WaypointOrder { index, .. } => *index,
-        // The model names no index for a non-finite displacement: the first one is it.
-        _ => points
-            .iter()
-            .position(|(_, d)| !(d[0].is_finite() && d[1].is_finite()))
-            .unwrap_or(0),
+/// Index of the waypoint `Motion::waypoints` rejected, and why.
+fn bad_waypoint(e: &ModelError, points: &[(u64, [f64; 2])]) -> (usize, String) {
+    let non_finite = points
+        .iter()
+        .position(|(_, d)| !(d[0].is_finite() && d[1].is_finite()));
+    match (e, non_finite) {
+        (ModelError::WaypointOrder { index, .. }, _) => (*index, e.to_string()),
+        // The model names neither the point nor the value of a non-finite displacement (and
+        // says "non-negative", which displacements need not be): the first one is it.
+        (_, Some(index)) => {
+            let [dx, dy] = points[index].1;
+            let message = format!("waypoint displacement must be finite (got [{dx}, {dy}])");
+            (index, message)
+        }
+        (_, None) => (0, e.to_string()),
+    }
+}
+
+/// "a" or "an" before a motion kind.
+fn article(kind: &str) -> &'static str {
+    // "uniform" and "live" take "a"; of the kinds, only "accelerated" takes "an".
+    if kind == "accelerated" { "an" } else { "a" }
+}
+
+/// "1 value", "3 values".
+fn values(n: usize) -> String {
+    if n == 1 {
+        "1 value".to_owned()
+    } else {
+        format!("{n} values")
     }
 }
 

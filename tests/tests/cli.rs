@@ -1,0 +1,155 @@
+//! The `swarm` command end to end: run a scene, read the log back, compare with the engine.
+
+use swarm_agents::Engine;
+use swarm_coordinator::scene::{Limits, parse_str};
+use swarm_tests::{Scratch, csv_of, swarm};
+
+const SCENE: &str = r#"
+name = "Two leaders"
+size = 12
+law = "mi"
+steps = 30
+
+[[leaders]]
+cells = [[11, 0]]
+motion = { kind = "uniform", speed = 0.05, direction = [1.0, -1.0] }
+
+[[leaders]]
+side = "top"
+motion = { kind = "waypoints", points = [[10, 0.0, 0.5], [30, 0.2, 0.5]] }
+
+[record]
+ghosts = true
+"#;
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+/// Every step's export of the log equals the engine's configuration, byte for byte.
+fn assert_log_matches_engine(dir: &Scratch, log: &str, scene_text: &str, steps: u64) {
+    let config = parse_str(scene_text, &dir.path("scene.toml"), &Limits { max_bytes: 1 << 30 }).unwrap();
+    let mut engine = Engine::new(&config.scenario).unwrap();
+    for m in 0..=steps {
+        if m > 0 {
+            engine.advance();
+        }
+        let out = swarm(&["export", log, "--step", &m.to_string()]);
+        assert!(out.status.success(), "export step {m}: {}", text(&out.stderr));
+        let want = csv_of(config.scenario.size, &engine.positions());
+        let got = text(&out.stdout);
+        if got != want {
+            let line = want.lines().zip(got.lines()).position(|(a, b)| a != b).unwrap_or(0);
+            panic!("{log}: step {m} differs at CSV line {line}: engine {:?}, log {:?}", want.lines().nth(line), got.lines().nth(line));
+        }
+    }
+}
+
+#[test]
+fn run_writes_a_log_that_export_reads_back_exactly() {
+    let dir = Scratch::new("run-export");
+    let scene = dir.write("scene.toml", SCENE);
+    let log = dir.path("out.mcap");
+    let out = swarm(&["run", scene.to_str().unwrap(), "--out", log.to_str().unwrap()]);
+    assert!(out.status.success(), "run failed: {}", text(&out.stderr));
+    let summary = text(&out.stdout);
+    assert!(summary.contains("steps:      30 of 30") && summary.contains("cells:      144"), "{summary}");
+    assert!(summary.contains("cell updates/s") && summary.contains(log.to_str().unwrap()), "{summary}");
+    assert_log_matches_engine(&dir, log.to_str().unwrap(), SCENE, 30);
+}
+
+#[test]
+fn export_last_and_ghosts_match_the_engine() {
+    let dir = Scratch::new("ghosts");
+    let scene = dir.write("scene.toml", SCENE);
+    let log = dir.path("out.mcap");
+    assert!(swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap()]).status.success());
+    let config = parse_str(SCENE, &scene, &Limits { max_bytes: 1 << 30 }).unwrap();
+    let mut engine = Engine::new(&config.scenario).unwrap();
+    for _ in 0..30 {
+        engine.advance();
+    }
+    let last = swarm(&["export", log.to_str().unwrap(), "--step", "last"]);
+    assert_eq!(text(&last.stdout), csv_of(12, &engine.positions()));
+    let with_ghosts = text(&swarm(&["export", log.to_str().unwrap(), "--ghosts"]).stdout);
+    let p = engine.positions();
+    let ghosts = engine.ghost_positions();
+    let mut want = String::from("i,j,x,y\n");
+    let mut gi = ghosts.iter();
+    for j in -2i64..14 {
+        for i in -2i64..14 {
+            if (0..12).contains(&i) && (0..12).contains(&j) {
+                let k = 2 * (j * 12 + i) as usize;
+                want.push_str(&format!("{i},{j},{},{}\n", p[k], p[k + 1]));
+            } else {
+                let &(a, b, x, y) = gi.next().unwrap();
+                assert_eq!((a, b), (i, j));
+                want.push_str(&format!("{i},{j},{x},{y}\n"));
+            }
+        }
+    }
+    assert_eq!(with_ghosts, want);
+}
+
+#[test]
+fn threads_agents_write_the_same_log_as_the_engine() {
+    let dir = Scratch::new("threads");
+    let scene = dir.write("scene.toml", SCENE);
+    let log = dir.path("threads.mcap");
+    let out = swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap(), "--agents", "3", "--transport", "threads"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("3 over threads"));
+    assert_log_matches_engine(&dir, log.to_str().unwrap(), SCENE, 30);
+}
+
+#[test]
+fn info_names_the_scene_steps_and_channels() {
+    let dir = Scratch::new("info");
+    let scene = dir.write("scene.toml", SCENE);
+    let log = dir.path("out.mcap");
+    assert!(swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap(), "--steps", "5"]).status.success());
+    let out = swarm(&["info", log.to_str().unwrap()]);
+    assert!(out.status.success());
+    let s = text(&out.stdout);
+    for want in ["Two leaders", "12 x 12", "0..=5", "/swarm/configuration", "foxglove.PointCloud", "/swarm/ghosts", "finished"] {
+        assert!(s.contains(want), "info lacks {want:?}:\n{s}");
+    }
+}
+
+#[test]
+fn bad_scenes_fail_with_file_line_and_field_and_exit_1() {
+    let dir = Scratch::new("bad");
+    let bad = SCENE.replace("cells = [[11, 0]]", "cells = [[12, 0]]");
+    let scene = dir.write("bad.toml", &bad);
+    let log = dir.path("never.mcap");
+    let out = swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    assert!(err.contains("bad.toml:8:10:") && err.contains("leaders[0].cells[0]") && err.contains("outside"), "{err}");
+    assert!(!log.exists(), "nothing is written for a scene that does not validate");
+}
+
+#[test]
+fn usage_errors_exit_2_and_missing_steps_exit_1() {
+    assert_eq!(swarm(&["run"]).status.code(), Some(2));
+    assert_eq!(swarm(&["frobnicate"]).status.code(), Some(2));
+    let dir = Scratch::new("usage");
+    let scene = dir.write("scene.toml", SCENE);
+    let log = dir.path("out.mcap");
+    assert!(swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap(), "--steps", "3"]).status.success());
+    let out = swarm(&["export", log.to_str().unwrap(), "--step", "4"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("last complete step is 3"), "{}", text(&out.stderr));
+    let out = swarm(&["export", dir.path("missing.mcap").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("missing.mcap"), "{}", text(&out.stderr));
+}
+
+#[test]
+fn too_many_agents_for_the_scene_is_refused() {
+    let dir = Scratch::new("agents");
+    let scene = dir.write("scene.toml", &SCENE.replace("size = 12", "size = 4").replace("[[11, 0]]", "[[3, 0]]"));
+    let out = swarm(&["run", scene.to_str().unwrap(), "--no-record", "--agents", "8", "--transport", "threads"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("at most"), "{}", text(&out.stderr));
+}
