@@ -13,9 +13,16 @@ use std::time::{Duration, Instant};
 /// each package with a binary also has integration tests.
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
-    let dir = exe.parent().and_then(Path::parent).expect("target profile folder");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target profile folder");
     let path = dir.join(name);
-    assert!(path.is_file(), "{} not built; run `cargo build --workspace --release` (or cargo test --workspace)", path.display());
+    assert!(
+        path.is_file(),
+        "{} not built; run `cargo build --workspace --release` (or cargo test --workspace)",
+        path.display()
+    );
     path
 }
 
@@ -56,7 +63,12 @@ impl Drop for Scratch {
 /// Runs a command to completion, killing it (and failing the test) if it takes longer than
 /// `limit`: a watchdog, not a timing assertion.
 pub fn run_with_watchdog(cmd: &mut Command, limit: Duration) -> Output {
-    let mut child = cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
     let started = Instant::now();
     // Drain the pipes on threads so a chatty child cannot block on a full pipe.
     let mut out = child.stdout.take().expect("stdout");
@@ -82,12 +94,19 @@ pub fn run_with_watchdog(cmd: &mut Command, limit: Duration) -> Output {
         }
         std::thread::sleep(Duration::from_millis(5));
     };
-    Output { status, stdout: t_out.join().unwrap(), stderr: t_err.join().unwrap() }
+    Output {
+        status,
+        stdout: t_out.join().unwrap(),
+        stderr: t_err.join().unwrap(),
+    }
 }
 
 /// Runs `swarm` with `args`, under a two-minute watchdog.
 pub fn swarm(args: &[&str]) -> Output {
-    run_with_watchdog(Command::new(bin("swarm")).args(args), Duration::from_secs(120))
+    run_with_watchdog(
+        Command::new(bin("swarm")).args(args),
+        Duration::from_secs(120),
+    )
 }
 
 /// The configuration as `swarm export` must print it: header `i,j,x,y`, rows by `j` then `i`,

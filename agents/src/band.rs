@@ -8,8 +8,8 @@
 //! two messages per boundary per step. An agent sends its inner rings as soon as it has computed
 //! them (the "head"), so the inner neighbour can start step `m + 1` while this agent finishes
 //! step `m`: consecutive steps pipeline across agents. Every band is at least `g` rings wide, so
-//! a halo never spans two agents. The results are bit-identical to [`crate::Engine`]: the same
-//! [`Kernel`] on the same values, ring by ring.
+//! a halo never spans two agents. The results are bit-identical to [`crate::Engine`]: each band
+//! is a [`RingField`] (the fast sweep) over its rings and halos, ring by ring.
 //!
 //! One step of agent `k` is, in this order:
 //! 1. [`BlockCore::apply_outer`] with the outer neighbour's message of step `m - 1` (not at `m = 1`);
@@ -22,7 +22,7 @@
 //! Every message is, set by set, the `x` then the `y` displacements of its rings' cells in ring
 //! order (row-major within a ring).
 
-use crate::kernel::Kernel;
+use crate::fast::{Isa, RingField};
 use crate::lattice::{Grid, Rings};
 use crate::{ModelError, Scenario};
 
@@ -63,10 +63,8 @@ struct BandHistory {
     /// Own rings `lo..hi`.
     lo: usize,
     hi: usize,
-    ux: Vec<f64>,
-    uy: Vec<f64>,
-    /// Ghosts whose sources lie in the band or its halos: the only ones its cells can read.
-    ghosts: Vec<(u32, u32)>,
+    /// The band, its halos and the fictitious cells they source.
+    field: RingField,
 }
 
 /// One agent's share of every history: its bands, their halos, and the fields around them.
@@ -75,54 +73,44 @@ pub struct BlockCore {
     agent: usize,
     agents: usize,
     depth: usize,
-    kernel: Kernel,
     histories: Vec<BandHistory>,
-    scratch: Vec<f64>,
     step: u64,
 }
 
 impl BlockCore {
     /// Agent `agent` of `agents` for `scenario`, at step 0.
     pub fn new(scenario: &Scenario, agents: usize, agent: usize) -> Result<BlockCore, ModelError> {
+        BlockCore::with_isa(scenario, agents, agent, Isa::detect())
+    }
+
+    /// As [`BlockCore::new`], with the fast sweep's kernel forced to `isa` (same bits).
+    pub fn with_isa(
+        scenario: &Scenario,
+        agents: usize,
+        agent: usize,
+        isa: Isa,
+    ) -> Result<BlockCore, ModelError> {
         assert!(agent < agents, "agent index out of range");
         let depth = scenario.law.depth();
         let grid = Grid::new(scenario.size, depth)?;
         let mut histories = Vec::new();
-        let mut widest = 0;
         for set in &scenario.leaders {
             let rings = Rings::new(&grid, &set.cells)?;
             let bounds = partition(&rings, agents, depth)?;
             let (lo, hi) = (bounds[agent], bounds[agent + 1]);
-            let (from, to) = (
-                lo.saturating_sub(depth),
-                (hi + depth).min(rings.max_ring() + 1),
-            );
-            let ghosts = grid
-                .ghosts()
-                .into_iter()
-                .filter(|&(_, s)| {
-                    let (i, j) = grid.coords(s as usize);
-                    let r = rings.ring_of(&grid, i as usize, j as usize);
-                    (from..to).contains(&r)
-                })
-                .collect();
-            widest = widest.max(rings.widest());
+            let field = RingField::new(&grid, &rings, scenario.law, lo, hi, isa);
             histories.push(BandHistory {
                 rings,
                 lo,
                 hi,
-                ux: vec![0.0; grid.padded_cells()],
-                uy: vec![0.0; grid.padded_cells()],
-                ghosts,
+                field,
             });
         }
         Ok(BlockCore {
             agent,
             agents,
             depth,
-            kernel: Kernel::new(&grid, scenario.law),
             histories,
-            scratch: Kernel::scratch(widest),
             step: 0,
         })
     }
@@ -199,15 +187,11 @@ impl BlockCore {
         for idx in 0..self.histories.len() {
             let (a, b) = span(self, &self.histories[idx]);
             let h = &mut self.histories[idx];
-            let cells = h.rings.rings(a, b);
-            let (xs, rest) = msg[at..].split_at(cells.len());
-            for (&k, &v) in cells.iter().zip(xs) {
-                h.ux[k as usize] = v;
-            }
-            for (&k, &v) in cells.iter().zip(&rest[..cells.len()]) {
-                h.uy[k as usize] = v;
-            }
-            at += 2 * cells.len();
+            let c = h.rings.count(a, b);
+            assert!(at + 2 * c <= msg.len(), "halo message of the wrong length");
+            let (xs, ys) = msg[at..at + 2 * c].split_at(c);
+            h.field.set_rings(&h.rings, a, b, xs, ys);
+            at += 2 * c;
         }
         assert_eq!(at, msg.len(), "halo message of the wrong length");
     }
@@ -216,12 +200,11 @@ impl BlockCore {
         let mut at = 0;
         for h in &self.histories {
             let (a, b) = span(h);
-            let cells = h.rings.rings(a, b);
-            for (t, &k) in cells.iter().enumerate() {
-                out[at + t] = h.ux[k as usize];
-                out[at + cells.len() + t] = h.uy[k as usize];
-            }
-            at += 2 * cells.len();
+            let c = h.rings.count(a, b);
+            assert!(at + 2 * c <= out.len(), "output buffer of the wrong length");
+            let (xs, ys) = out[at..at + 2 * c].split_at_mut(c);
+            h.field.get_rings(&h.rings, a, b, xs, ys);
+            at += 2 * c;
         }
         assert_eq!(at, out.len(), "output buffer of the wrong length");
     }
@@ -242,15 +225,9 @@ impl BlockCore {
         );
         self.step = step;
         for (h, d) in self.histories.iter_mut().zip(ds) {
-            for &(g, s) in &h.ghosts {
-                h.ux[g as usize] = h.ux[s as usize];
-                h.uy[g as usize] = h.uy[s as usize];
-            }
+            h.field.refresh_all_ghosts();
             if h.lo == 0 {
-                for &k in h.rings.ring(0) {
-                    h.ux[k as usize] = d[0];
-                    h.uy[k as usize] = d[1];
-                }
+                h.field.set_leaders(*d);
             }
         }
     }
@@ -265,8 +242,7 @@ impl BlockCore {
         for h in &mut self.histories {
             let (a, b) = span(h, depth);
             for r in a.max(1)..b {
-                self.kernel
-                    .ring(&mut h.ux, &mut h.uy, h.rings.ring(r), &mut self.scratch);
+                h.field.compute_ring(r);
             }
         }
     }

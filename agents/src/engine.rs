@@ -1,11 +1,16 @@
 //! The single-process engine: every leader set's history swept ring by ring, then superposed.
 //!
-//! This is the reference path of the law (MODEL.md, "One time step"). Each history is held in
-//! one padded displacement array per component; the fictitious frame lives inside it. Ring `r` is
-//! computed from the array as it stands (rings `< r` already at step `m`, rings `>= r` and every
-//! ghost still at step `m - 1`), written to a scratch buffer, then stored: that is exactly the
-//! dependency rule, without any per-neighbour test. Ghosts are refreshed after the last ring.
+//! Two paths compute the same bits ([`SweepPath`]):
+//! - the reference path (MODEL.md, "One time step"): each history is held in one padded
+//!   displacement array per component, the fictitious frame inside it. Ring `r` is computed from
+//!   the array as it stands (rings `< r` already at step `m`, rings `>= r` and every ghost still
+//!   at step `m - 1`), written to a scratch buffer, then stored: that is exactly the dependency
+//!   rule, without any per-neighbour test. Ghosts are refreshed after the last ring.
+//! - the fast path (the default, [`crate::fast`]): contiguous runs in an upright and a
+//!   transposed copy, two step buffers, and several steps per pass over memory in
+//!   [`Engine::advance_many`].
 
+use crate::fast::{RingField, SweepPath};
 use crate::kernel::Kernel;
 use crate::lattice::{Cell, Grid, Rings};
 use crate::law::Law;
@@ -19,8 +24,22 @@ struct History {
     motion: Motion,
     /// The set's displacement at the current step.
     d: [f64; 2],
+    /// Reference path: the padded field (empty on the fast path).
     ux: Vec<f64>,
     uy: Vec<f64>,
+    /// Fast path: the field in the fast layout.
+    fast: Option<RingField>,
+}
+
+impl History {
+    /// The displacement of padded cell `p`.
+    #[inline]
+    fn u(&self, p: usize) -> [f64; 2] {
+        match &self.fast {
+            Some(f) => f.get(p),
+            None => [self.ux[p], self.uy[p]],
+        }
+    }
 }
 
 /// A virtual configuration `V_r` of one history, handed to an observer during a step.
@@ -73,11 +92,22 @@ pub struct Engine {
     leader_cells: Vec<(usize, usize)>,
     step: u64,
     scratch: Vec<f64>,
+    path: SweepPath,
+    /// Steps [`Engine::advance_many`] carries per pass over memory (fast path).
+    block_steps: usize,
 }
 
+/// Cache the fast path's steps in flight aim to stay within (the L2 is 4 MiB per core here).
+const BLOCK_BUDGET: usize = 2 << 20;
+
 impl Engine {
-    /// Builds the engine at `C(0)`, the reference configuration.
+    /// Builds the engine at `C(0)`, the reference configuration, on the fast path.
     pub fn new(scenario: &Scenario) -> Result<Engine, ModelError> {
+        Engine::with_path(scenario, SweepPath::Fast)
+    }
+
+    /// Builds the engine at `C(0)` computing with `path`; every path gives the same bits.
+    pub fn with_path(scenario: &Scenario, path: SweepPath) -> Result<Engine, ModelError> {
         let grid = Grid::new(scenario.size, scenario.law.depth())?;
         if scenario.leaders.is_empty() {
             return Err(ModelError::NoLeaders);
@@ -101,12 +131,25 @@ impl Engine {
                 owner[k] = set;
                 leader_cells.push((k, set));
             }
+            let (ux, uy, fast) = match path.isa() {
+                None => (
+                    vec![0.0; grid.padded_cells()],
+                    vec![0.0; grid.padded_cells()],
+                    None,
+                ),
+                Some(isa) => {
+                    let all = rings.max_ring() + 1;
+                    let field = RingField::new(&grid, &rings, scenario.law, 0, all, isa);
+                    (Vec::new(), Vec::new(), Some(field))
+                }
+            };
             histories.push(History {
                 rings,
                 motion: spec.motion.clone(),
                 d: [0.0, 0.0],
-                ux: vec![0.0; grid.padded_cells()],
-                uy: vec![0.0; grid.padded_cells()],
+                ux,
+                uy,
+                fast,
             });
         }
         leader_cells.sort_unstable();
@@ -115,6 +158,11 @@ impl Engine {
             .map(|h| h.rings.widest())
             .max()
             .unwrap_or(0);
+        let block_steps = histories
+            .iter()
+            .filter_map(|h| Some(h.fast.as_ref()?.block_steps(&h.rings, BLOCK_BUDGET)))
+            .min()
+            .unwrap_or(1);
         Ok(Engine {
             grid,
             law: scenario.law,
@@ -124,15 +172,35 @@ impl Engine {
             leader_cells,
             step: 0,
             scratch: Kernel::scratch(widest),
+            path,
+            block_steps,
         })
+    }
+
+    /// The path this engine computes with.
+    pub fn path(&self) -> SweepPath {
+        self.path
+    }
+
+    /// Steps [`Engine::advance_many`] carries per pass over memory on the fast path.
+    pub fn block_steps(&self) -> usize {
+        self.block_steps
+    }
+
+    /// Sets the steps carried per pass (at least 1); results do not depend on it.
+    pub fn set_block_steps(&mut self, steps: usize) {
+        self.block_steps = steps.max(1);
     }
 
     /// Bytes an engine for this lattice and number of sets holds, for checking before building.
     pub fn estimated_bytes(size: usize, depth: usize, sets: usize) -> u128 {
         let padded = (size as u128 + 2 * depth as u128).pow(2);
         let cells = (size as u128).pow(2);
-        // Per history: two f64 fields (padded), the ring order (u32) and ring map (u32).
-        let per_history = padded * 16 + cells * 8;
+        // Per history on the fast path: two step buffers of (x, y) f64 over the cells, their
+        // fictitious frame and seam copies (padded cells plus a margin), the primary map (u32),
+        // and the ring order and ring map (u32); while the plan is built, two u32 and one u8
+        // temporary per cell.
+        let per_history = padded * 32 + (padded / 8) * 32 + cells * (4 + 8 + 9);
         per_history * sets as u128 + cells * 16
     }
 
@@ -193,38 +261,54 @@ impl Engine {
             "one displacement per leader set"
         );
         self.step += 1;
-        let kernel = self.kernel;
+        let step = self.step;
         for (set, h) in self.histories.iter_mut().enumerate() {
             h.d = ds[set];
-            for &k in h.rings.ring(0) {
-                h.ux[k as usize] = h.d[0];
-                h.uy[k as usize] = h.d[1];
-            }
-            if let Some(obs) = observer.as_deref_mut() {
-                obs(VirtualView {
-                    set,
-                    ring: 0,
-                    grid: &self.grid,
-                    ux: &h.ux,
-                    uy: &h.uy,
-                });
-            }
-            for r in 1..=h.rings.max_ring() {
-                kernel.ring(&mut h.ux, &mut h.uy, h.rings.ring(r), &mut self.scratch);
-                if let Some(obs) = observer.as_deref_mut() {
-                    obs(VirtualView {
-                        set,
-                        ring: r,
-                        grid: &self.grid,
-                        ux: &h.ux,
-                        uy: &h.uy,
-                    });
+            let sweep = ReferenceSweep {
+                set,
+                grid: &self.grid,
+                kernel: &self.kernel,
+                ghosts: &self.ghosts,
+                rings: &h.rings,
+                d: h.d,
+            };
+            match (&mut h.fast, observer.as_deref_mut()) {
+                (Some(field), None) => field.advance(&[h.d]),
+                (Some(field), Some(obs)) => {
+                    // Virtual configurations are views of padded arrays: step through the
+                    // reference path on a copy and load the result back (same bits).
+                    let (mut ux, mut uy) = field.export();
+                    sweep.run(&mut ux, &mut uy, &mut self.scratch, Some(obs));
+                    field.load(&h.rings, &ux, &uy);
                 }
+                (None, obs) => sweep.run(&mut h.ux, &mut h.uy, &mut self.scratch, obs),
             }
-            for &(g, s) in &self.ghosts {
-                h.ux[g as usize] = h.ux[s as usize];
-                h.uy[g as usize] = h.uy[s as usize];
+        }
+    }
+
+    /// Advances `steps` steps with the prescribed motions: exactly `steps` calls of
+    /// [`Engine::advance`], computed on the fast path [`Engine::block_steps`] steps per pass.
+    pub fn advance_many(&mut self, steps: u64) {
+        if self.path == SweepPath::Reference {
+            for _ in 0..steps {
+                self.advance();
             }
+            return;
+        }
+        let mut left = steps;
+        while left > 0 {
+            let k = left.min(self.block_steps as u64);
+            let first = self.step + 1;
+            for h in &mut self.histories {
+                let ds: Vec<[f64; 2]> = (first..first + k)
+                    .map(|m| h.motion.displacement(m))
+                    .collect();
+                let field = h.fast.as_mut().expect("fast path");
+                field.advance(&ds);
+                h.d = ds[ds.len() - 1];
+            }
+            self.step += k;
+            left -= k;
         }
     }
 
@@ -237,10 +321,11 @@ impl Engine {
         }
         let n = self.grid.size();
         let p = self.grid.index((k % n) as isize, (k / n) as isize);
-        let mut u = [self.histories[0].ux[p], self.histories[0].uy[p]];
+        let mut u = self.histories[0].u(p);
         for h in &self.histories[1..] {
-            u[0] += h.ux[p];
-            u[1] += h.uy[p];
+            let v = h.u(p);
+            u[0] += v[0];
+            u[1] += v[1];
         }
         u
     }
@@ -311,7 +396,10 @@ impl Engine {
             fields: self
                 .histories
                 .iter()
-                .map(|h| (h.ux.clone(), h.uy.clone()))
+                .map(|h| match &h.fast {
+                    Some(field) => field.export(),
+                    None => (h.ux.clone(), h.uy.clone()),
+                })
                 .collect(),
             leader_displacements: self.leader_displacements(),
         }
@@ -326,6 +414,7 @@ impl Engine {
                 .fields
                 .iter()
                 .all(|(x, y)| x.len() == padded && y.len() == padded);
+        // The fast layout holds fictitious cells as copies of their sources.
         if !fits {
             return Err(ModelError::StateMismatch);
         }
@@ -334,11 +423,62 @@ impl Engine {
             .iter_mut()
             .zip(state.fields.iter().zip(&state.leader_displacements))
         {
-            h.ux.copy_from_slice(x);
-            h.uy.copy_from_slice(y);
+            match &mut h.fast {
+                Some(field) => field.load(&h.rings, x, y),
+                None => {
+                    h.ux.copy_from_slice(x);
+                    h.uy.copy_from_slice(y);
+                }
+            }
             h.d = *d;
         }
         self.step = state.step;
         Ok(())
+    }
+}
+
+/// One history's step on the reference path, reporting each virtual configuration.
+struct ReferenceSweep<'a> {
+    set: usize,
+    grid: &'a Grid,
+    kernel: &'a Kernel,
+    ghosts: &'a [(u32, u32)],
+    rings: &'a Rings,
+    d: [f64; 2],
+}
+
+impl ReferenceSweep<'_> {
+    fn run<'o>(
+        &self,
+        ux: &mut [f64],
+        uy: &mut [f64],
+        scratch: &mut [f64],
+        mut observer: Option<&mut (dyn FnMut(VirtualView<'_>) + 'o)>,
+    ) {
+        for &k in self.rings.ring(0) {
+            ux[k as usize] = self.d[0];
+            uy[k as usize] = self.d[1];
+        }
+        let mut report = |ring: usize, ux: &[f64], uy: &[f64]| {
+            if let Some(obs) = observer.as_deref_mut() {
+                obs(VirtualView {
+                    set: self.set,
+                    ring,
+                    grid: self.grid,
+                    ux,
+                    uy,
+                });
+            }
+        };
+        report(0, ux, uy);
+        for r in 1..=self.rings.max_ring() {
+            self.kernel
+                .ring_reference(ux, uy, self.rings.ring(r), scratch);
+            report(r, ux, uy);
+        }
+        for &(g, s) in self.ghosts {
+            ux[g as usize] = ux[s as usize];
+            uy[g as usize] = uy[s as usize];
+        }
     }
 }

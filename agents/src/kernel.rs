@@ -1,4 +1,8 @@
-//! The per-ring update every path shares: targets of one ring from the fields as they stand.
+//! The reference per-ring update: targets of one ring from the fields as they stand.
+//!
+//! This is the law written the obvious way (gather each cell's neighbours from padded row-major
+//! arrays, into scratch, then scatter). The fast sweep in [`crate::fast`] must agree with it bit
+//! for bit; [`crate::Engine::with_path`] with [`crate::SweepPath::Reference`] runs it.
 
 use crate::lattice::Grid;
 use crate::law::{Coefficients, FIRST_OFFSETS, Law, SECOND_OFFSETS};
@@ -35,7 +39,13 @@ impl Kernel {
     /// they stand, all at once: targets go to `scratch` first, so cells of the same ring read
     /// each other's old values. Each cell's neighbours are summed in the fixed order of
     /// [`FIRST_OFFSETS`] then [`SECOND_OFFSETS`].
-    pub fn ring(&self, ux: &mut [f64], uy: &mut [f64], cells: &[u32], scratch: &mut [f64]) {
+    pub fn ring_reference(
+        &self,
+        ux: &mut [f64],
+        uy: &mut [f64],
+        cells: &[u32],
+        scratch: &mut [f64],
+    ) {
         let (tx, ty) = scratch.split_at_mut(scratch.len() / 2);
         let (tx, ty) = (&mut tx[..cells.len()], &mut ty[..cells.len()]);
         match (self.coeffs.c1 != 0.0, self.coeffs.c2 != 0.0) {

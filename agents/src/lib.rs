@@ -25,15 +25,18 @@
 
 pub mod band;
 pub mod engine;
+pub mod fast;
 pub mod kernel;
 pub mod lattice;
 pub mod law;
 pub mod motion;
+pub mod shm;
 pub mod threads;
 pub mod transport;
 pub mod wire;
 
 pub use engine::{Engine, EngineState, VirtualView};
+pub use fast::{Isa, SweepPath};
 pub use lattice::{Cell, Grid, Rings};
 pub use law::{Coefficients, Law};
 pub use motion::Motion;

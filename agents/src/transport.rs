@@ -239,7 +239,8 @@ pub struct StepReport {
 }
 
 /// Where [`drive`] hands each completed step, with the assembled blocks when collecting.
-pub type StepSink<'a> = dyn FnMut(&StepReport, Option<&crate::band::Assembler>) -> Result<(), String> + 'a;
+pub type StepSink<'a> =
+    dyn FnMut(&StepReport, Option<&crate::band::Assembler>) -> Result<(), String> + 'a;
 
 /// Where [`drive`] takes each step's leader displacements from.
 pub type StepSource<'a> = dyn FnMut(u64) -> Result<Vec<[f64; 2]>, String> + 'a;

@@ -70,4 +70,26 @@ pub enum Command {
         /// The log.
         log: PathBuf,
     },
+    /// Re-simulate the log's embedded scene and compare every step bit for bit.
+    Verify {
+        /// The log.
+        log: PathBuf,
+    },
+    /// Draw recorded configurations like the paper's figures, one panel per step.
+    Render {
+        /// The log.
+        log: PathBuf,
+        /// Steps to draw, comma separated (`last` allowed), e.g. `1,500,1000`.
+        #[arg(long, default_value = "last")]
+        steps: String,
+        /// Output picture, `.png` or `.svg`.
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Draw axes with ticks (lattice units).
+        #[arg(long)]
+        axes: bool,
+        /// Pixels per panel side.
+        #[arg(long, default_value_t = 420)]
+        panel: u32,
+    },
 }

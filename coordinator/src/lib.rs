@@ -4,18 +4,22 @@
 //! - [`scene`] turns a TOML scene file into a checked [`scene::RunConfig`];
 //! - [`run`] plans the agents and drives a run, recording every configuration;
 //! - [`inspect`] reads logs back (`swarm export`, `swarm info`);
+//! - [`verify`] re-simulates a log and compares it bit for bit; [`render`] draws it;
 //! - [`cli`] is the command line, [`run_cli`] what `main` calls.
 #![warn(missing_docs)]
 
 pub mod cli;
 pub mod inspect;
+pub mod render;
 pub mod run;
 pub mod scene;
 mod shm_run;
+pub mod verify;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use cli::{Cli, Command, CompressionArg};
 use std::io::IsTerminal;
+use std::io::Write;
 
 /// How a command ended, for the exit code.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -77,6 +81,53 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
         }
         Command::Info { log } => {
             Ok(inspect::info(&log, stdout)?.map_or(Outcome::Ok, Outcome::Partial))
+        }
+        Command::Verify { log } => match verify::verify(&log)? {
+            verify::Verdict::Verified { steps, truncated } => {
+                writeln!(stdout, "verified {steps} steps")?;
+                Ok(if truncated {
+                    Outcome::Partial(format!(
+                        "{}: the log is truncated; its {steps} complete steps verified",
+                        log.display()
+                    ))
+                } else {
+                    Outcome::Ok
+                })
+            }
+            verify::Verdict::Differs {
+                step,
+                cell,
+                recorded,
+                simulated,
+            } => anyhow::bail!(
+                "{}: step {step} cell ({}, {}) differs: recorded ({}, {}), re-simulated ({}, {})",
+                log.display(),
+                cell.0,
+                cell.1,
+                recorded.0,
+                recorded.1,
+                simulated.0,
+                simulated.1
+            ),
+        },
+        Command::Render {
+            log,
+            steps,
+            out,
+            axes,
+            panel,
+        } => {
+            let last = swarm_recorder::LogReader::open(&log)
+                .with_context(|| format!("opening {}", log.display()))?
+                .last_step()?;
+            let req = render::RenderRequest {
+                steps: render::parse_steps(&steps, last)?,
+                panel,
+                axes,
+            };
+            render::render(&log, &req, &out)?;
+            writeln!(stdout, "wrote {}", out.display())?;
+            Ok(Outcome::Ok)
         }
     }
 }

@@ -57,6 +57,21 @@ pub enum RecordError {
         /// The last ended step.
         last: u64,
     },
+    /// A message was written for another step than the open one (call `end_step` first).
+    #[error(
+        "{}: {what} for step {step} while step {open} is open (call end_step({open}) first)",
+        .path.display()
+    )]
+    StepOpen {
+        /// The log file.
+        path: PathBuf,
+        /// Which message.
+        what: &'static str,
+        /// The step of the rejected message.
+        step: u64,
+        /// The step of the messages written since the last `end_step`.
+        open: u64,
+    },
     /// A value handed to the writer does not fit the header (length, set index, ring, ...).
     #[error("{}: {what} for step {step} rejected: {reason}", .path.display())]
     InvalidMessage {

@@ -43,8 +43,11 @@
 //! ## Chunks and crashes
 //! Chunks close only at step ends ([`LogWriter::end_step`]): after `chunk_steps` steps (16),
 //! `chunk_ms` of wall time (500 ms) or `chunk_bytes` of open message data (4 MiB), whichever
-//! comes first; a step is never split. Compression is Zstandard by default (LZ4 or none on
-//! request). A killed writer loses the open chunk only: every complete chunk holds whole steps.
+//! comes first; a step is never split (the writer refuses messages of a new step before the
+//! open one is ended). Compression is Zstandard by default (LZ4 or none on request). A killed
+//! writer loses the open chunk only: every complete chunk holds whole steps. A chunk counts as
+//! complete when all its records are present and pass the chunk CRC (for a cut copy of a
+//! finished file this can include a chunk whose compressor end-of-frame bytes were cut off).
 //!
 //! ## End of the file
 //! Metadata record `swarm.summary` (the writer's `finish` ran): `steps_ended` and, per topic,

@@ -126,6 +126,8 @@ pub struct LogWriter {
     scratch: Vec<u8>,
     tallies: BTreeMap<&'static str, ChannelTally>,
     last_ended: Option<u64>,
+    /// The step of the messages written since the last `end_step`.
+    open_step: Option<u64>,
     steps_ended: u64,
     steps_in_chunk: u64,
     bytes_in_chunk: u64,
@@ -281,6 +283,7 @@ impl LogWriter {
             scratch: Vec::new(),
             tallies: BTreeMap::new(),
             last_ended: None,
+            open_step: None,
             steps_ended: 0,
             steps_in_chunk: 0,
             bytes_in_chunk: 0,
@@ -538,11 +541,14 @@ impl LogWriter {
     }
 
     /// Marks the end of `step` (after all its messages) and closes the chunk when due; a closed
-    /// chunk is flushed to the operating system, so a killed run keeps it. Steps must increase.
+    /// chunk is flushed to the operating system (not synced to disk), so a killed run keeps it.
+    /// Steps must increase, and messages of a step must not follow messages of another step
+    /// before its `end_step`.
     pub fn end_step(&mut self, step: u64) -> Result<(), RecordError> {
         self.check_step("end of step", step)?;
         let due = self.chunk_due(step);
         self.due.set(None);
+        self.open_step = None;
         self.last_ended = Some(step);
         self.steps_ended += 1;
         self.steps_in_chunk += 1;
@@ -619,16 +625,31 @@ impl LogWriter {
         })
     }
 
-    fn check_step(&self, what: &'static str, step: u64) -> Result<(), RecordError> {
-        match self.last_ended {
-            Some(last) if step <= last => Err(RecordError::StepOrder {
+    /// Steps increase, and every message between two `end_step` calls belongs to one step:
+    /// that is what lets a chunk (closed only at step ends) hold whole steps.
+    fn check_step(&mut self, what: &'static str, step: u64) -> Result<(), RecordError> {
+        if let Some(last) = self.last_ended
+            && step <= last
+        {
+            return Err(RecordError::StepOrder {
                 path: self.path.clone(),
                 what,
                 step,
                 last,
-            }),
-            _ => Ok(()),
+            });
         }
+        if let Some(open) = self.open_step
+            && open != step
+        {
+            return Err(RecordError::StepOpen {
+                path: self.path.clone(),
+                what,
+                step,
+                open,
+            });
+        }
+        self.open_step = Some(step);
+        Ok(())
     }
 
     fn check_len(

@@ -381,7 +381,25 @@ fn bad_input_is_rejected_with_the_file_named() {
     let mut wrong = state(&mut Rng(1), &h, 1);
     wrong.fields[0].0.pop();
     named(log.write_state(&wrong).unwrap_err());
+    // Step 1 is open (messages were attempted for it): step 2 must wait for end_step(1).
+    log.write_configuration(1, &[1.0; 18]).unwrap();
+    let e = log.write_configuration(2, &[2.0; 18]).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            RecordError::StepOpen {
+                step: 2,
+                open: 1,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    named(e);
+    log.end_step(1).unwrap();
+    log.write_configuration(2, &[2.0; 18]).unwrap();
     log.finish().unwrap();
+    assert_eq!(LogReader::open(&path).unwrap().last_step().unwrap(), 2);
 
     let mut zero = header(3, 1, 1);
     zero.step_ns = 0;

@@ -28,19 +28,36 @@ fn text(bytes: &[u8]) -> String {
 
 /// Every step's export of the log equals the engine's configuration, byte for byte.
 fn assert_log_matches_engine(dir: &Scratch, log: &str, scene_text: &str, steps: u64) {
-    let config = parse_str(scene_text, &dir.path("scene.toml"), &Limits { max_bytes: 1 << 30 }).unwrap();
+    let config = parse_str(
+        scene_text,
+        &dir.path("scene.toml"),
+        &Limits { max_bytes: 1 << 30 },
+    )
+    .unwrap();
     let mut engine = Engine::new(&config.scenario).unwrap();
     for m in 0..=steps {
         if m > 0 {
             engine.advance();
         }
         let out = swarm(&["export", log, "--step", &m.to_string()]);
-        assert!(out.status.success(), "export step {m}: {}", text(&out.stderr));
+        assert!(
+            out.status.success(),
+            "export step {m}: {}",
+            text(&out.stderr)
+        );
         let want = csv_of(config.scenario.size, &engine.positions());
         let got = text(&out.stdout);
         if got != want {
-            let line = want.lines().zip(got.lines()).position(|(a, b)| a != b).unwrap_or(0);
-            panic!("{log}: step {m} differs at CSV line {line}: engine {:?}, log {:?}", want.lines().nth(line), got.lines().nth(line));
+            let line = want
+                .lines()
+                .zip(got.lines())
+                .position(|(a, b)| a != b)
+                .unwrap_or(0);
+            panic!(
+                "{log}: step {m} differs at CSV line {line}: engine {:?}, log {:?}",
+                want.lines().nth(line),
+                got.lines().nth(line)
+            );
         }
     }
 }
@@ -50,11 +67,22 @@ fn run_writes_a_log_that_export_reads_back_exactly() {
     let dir = Scratch::new("run-export");
     let scene = dir.write("scene.toml", SCENE);
     let log = dir.path("out.mcap");
-    let out = swarm(&["run", scene.to_str().unwrap(), "--out", log.to_str().unwrap()]);
+    let out = swarm(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        log.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "run failed: {}", text(&out.stderr));
     let summary = text(&out.stdout);
-    assert!(summary.contains("steps:      30 of 30") && summary.contains("cells:      144"), "{summary}");
-    assert!(summary.contains("cell updates/s") && summary.contains(log.to_str().unwrap()), "{summary}");
+    assert!(
+        summary.contains("steps:      30 of 30") && summary.contains("cells:      144"),
+        "{summary}"
+    );
+    assert!(
+        summary.contains("cell updates/s") && summary.contains(log.to_str().unwrap()),
+        "{summary}"
+    );
     assert_log_matches_engine(&dir, log.to_str().unwrap(), SCENE, 30);
 }
 
@@ -63,7 +91,11 @@ fn export_last_and_ghosts_match_the_engine() {
     let dir = Scratch::new("ghosts");
     let scene = dir.write("scene.toml", SCENE);
     let log = dir.path("out.mcap");
-    assert!(swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap()]).status.success());
+    assert!(
+        swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap()])
+            .status
+            .success()
+    );
     let config = parse_str(SCENE, &scene, &Limits { max_bytes: 1 << 30 }).unwrap();
     let mut engine = Engine::new(&config.scenario).unwrap();
     for _ in 0..30 {
@@ -92,14 +124,78 @@ fn export_last_and_ghosts_match_the_engine() {
 }
 
 #[test]
-fn threads_agents_write_the_same_log_as_the_engine() {
-    let dir = Scratch::new("threads");
+fn agents_over_threads_and_shared_memory_write_the_same_log_as_the_engine() {
+    for (transport, agents) in [("threads", "3"), ("shm", "1"), ("shm", "2"), ("shm", "5")] {
+        let dir = Scratch::new(transport);
+        let scene = dir.write("scene.toml", SCENE);
+        let log = dir.path("agents.mcap");
+        let out = swarm(&[
+            "run",
+            scene.to_str().unwrap(),
+            "-o",
+            log.to_str().unwrap(),
+            "--agents",
+            agents,
+            "--transport",
+            transport,
+        ]);
+        assert!(
+            out.status.success(),
+            "{transport} x {agents}: {}",
+            text(&out.stderr)
+        );
+        assert!(
+            text(&out.stdout).contains(&format!("{agents} over {transport}")),
+            "{}",
+            text(&out.stdout)
+        );
+        assert_log_matches_engine(&dir, log.to_str().unwrap(), SCENE, 30);
+    }
+}
+
+#[test]
+fn verify_accepts_a_faithful_log_and_names_the_first_difference_in_a_tampered_one() {
+    let dir = Scratch::new("verify");
     let scene = dir.write("scene.toml", SCENE);
-    let log = dir.path("threads.mcap");
-    let out = swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap(), "--agents", "3", "--transport", "threads"]);
-    assert!(out.status.success(), "{}", text(&out.stderr));
-    assert!(text(&out.stdout).contains("3 over threads"));
-    assert_log_matches_engine(&dir, log.to_str().unwrap(), SCENE, 30);
+    let log = dir.path("out.mcap");
+    assert!(
+        swarm(&[
+            "run",
+            scene.to_str().unwrap(),
+            "-o",
+            log.to_str().unwrap(),
+            "--steps",
+            "8"
+        ])
+        .status
+        .success()
+    );
+    let ok = swarm(&["verify", log.to_str().unwrap()]);
+    assert!(ok.status.success(), "{}", text(&ok.stderr));
+    assert_eq!(text(&ok.stdout).trim(), "verified 9 steps");
+    // A log written by hand from the engine, with one coordinate of step 5 nudged by one ulp.
+    let config = parse_str(SCENE, &scene, &Limits { max_bytes: 1 << 30 }).unwrap();
+    let tampered = dir.path("tampered.mcap");
+    let header = swarm_coordinator::run::log_header(&config, 8);
+    let mut w = swarm_recorder::LogWriter::create(&tampered, &header, &Default::default()).unwrap();
+    let mut engine = Engine::new(&config.scenario).unwrap();
+    for m in 0..=8u64 {
+        if m > 0 {
+            engine.advance();
+        }
+        let mut p = engine.positions();
+        if m == 5 {
+            let k = 2 * (4 * 12 + 3) + 1;
+            p[k] = f64::from_bits(p[k].to_bits() + 1);
+        }
+        w.write_configuration(m, &p).unwrap();
+        w.end_step(m).unwrap();
+    }
+    w.finish().unwrap();
+    let bad = swarm(&["verify", tampered.to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(1), "{}", text(&bad.stdout));
+    let err = text(&bad.stderr);
+    assert!(err.contains("step 5 cell (3, 4) differs"), "{err}");
 }
 
 #[test]
@@ -107,11 +203,30 @@ fn info_names_the_scene_steps_and_channels() {
     let dir = Scratch::new("info");
     let scene = dir.write("scene.toml", SCENE);
     let log = dir.path("out.mcap");
-    assert!(swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap(), "--steps", "5"]).status.success());
+    assert!(
+        swarm(&[
+            "run",
+            scene.to_str().unwrap(),
+            "-o",
+            log.to_str().unwrap(),
+            "--steps",
+            "5"
+        ])
+        .status
+        .success()
+    );
     let out = swarm(&["info", log.to_str().unwrap()]);
     assert!(out.status.success());
     let s = text(&out.stdout);
-    for want in ["Two leaders", "12 x 12", "0..=5", "/swarm/configuration", "foxglove.PointCloud", "/swarm/ghosts", "finished"] {
+    for want in [
+        "Two leaders",
+        "12 x 12",
+        "0..=5",
+        "/swarm/configuration",
+        "foxglove.PointCloud",
+        "/swarm/ghosts",
+        "finished",
+    ] {
         assert!(s.contains(want), "info lacks {want:?}:\n{s}");
     }
 }
@@ -125,8 +240,16 @@ fn bad_scenes_fail_with_file_line_and_field_and_exit_1() {
     let out = swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     let err = text(&out.stderr);
-    assert!(err.contains("bad.toml:8:10:") && err.contains("leaders[0].cells[0]") && err.contains("outside"), "{err}");
-    assert!(!log.exists(), "nothing is written for a scene that does not validate");
+    assert!(
+        err.contains("bad.toml:8:10:")
+            && err.contains("leaders[0].cells[0]")
+            && err.contains("outside"),
+        "{err}"
+    );
+    assert!(
+        !log.exists(),
+        "nothing is written for a scene that does not validate"
+    );
 }
 
 #[test]
@@ -136,20 +259,105 @@ fn usage_errors_exit_2_and_missing_steps_exit_1() {
     let dir = Scratch::new("usage");
     let scene = dir.write("scene.toml", SCENE);
     let log = dir.path("out.mcap");
-    assert!(swarm(&["run", scene.to_str().unwrap(), "-o", log.to_str().unwrap(), "--steps", "3"]).status.success());
+    assert!(
+        swarm(&[
+            "run",
+            scene.to_str().unwrap(),
+            "-o",
+            log.to_str().unwrap(),
+            "--steps",
+            "3"
+        ])
+        .status
+        .success()
+    );
     let out = swarm(&["export", log.to_str().unwrap(), "--step", "4"]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(text(&out.stderr).contains("last complete step is 3"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("last complete step is 3"),
+        "{}",
+        text(&out.stderr)
+    );
     let out = swarm(&["export", dir.path("missing.mcap").to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(text(&out.stderr).contains("missing.mcap"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("missing.mcap"),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 #[test]
 fn too_many_agents_for_the_scene_is_refused() {
     let dir = Scratch::new("agents");
-    let scene = dir.write("scene.toml", &SCENE.replace("size = 12", "size = 4").replace("[[11, 0]]", "[[3, 0]]"));
-    let out = swarm(&["run", scene.to_str().unwrap(), "--no-record", "--agents", "8", "--transport", "threads"]);
+    let scene = dir.write(
+        "scene.toml",
+        &SCENE
+            .replace("size = 12", "size = 4")
+            .replace("[[11, 0]]", "[[3, 0]]"),
+    );
+    let out = swarm(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--no-record",
+        "--agents",
+        "8",
+        "--transport",
+        "threads",
+    ]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(text(&out.stderr).contains("at most"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("at most"),
+        "{}",
+        text(&out.stderr)
+    );
+}
+
+#[test]
+fn python_mcap_reader_decodes_the_same_configuration_as_export() {
+    // An independent decoder: PyPI's mcap + mcap-protobuf-support read /swarm/configuration.
+    let available = std::process::Command::new("python3")
+        .args(["-c", "import mcap, mcap_protobuf"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !available {
+        assert!(
+            std::env::var_os("SWARM_REQUIRE_PYTHON").is_none(),
+            "SWARM_REQUIRE_PYTHON is set but the Python reader is missing"
+        );
+        eprintln!(
+            "skipped: python3 with mcap and mcap-protobuf-support is not installed (scripts/test installs it)"
+        );
+        return;
+    }
+    let dir = Scratch::new("python");
+    let scene = dir.write("scene.toml", SCENE);
+    let log = dir.path("out.mcap");
+    assert!(
+        swarm(&[
+            "run",
+            scene.to_str().unwrap(),
+            "-o",
+            log.to_str().unwrap(),
+            "--steps",
+            "12"
+        ])
+        .status
+        .success()
+    );
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../recorder/tests/py_check.py");
+    for step in ["0", "7", "12"] {
+        let py = swarm_tests::run_with_watchdog(
+            std::process::Command::new("python3").args([
+                script,
+                log.to_str().unwrap(),
+                "--step",
+                step,
+            ]),
+            std::time::Duration::from_secs(60),
+        );
+        assert!(py.status.success(), "{}", text(&py.stderr));
+        let ours = swarm(&["export", log.to_str().unwrap(), "--step", step]);
+        assert_eq!(text(&py.stdout), text(&ours.stdout), "step {step}");
+    }
 }

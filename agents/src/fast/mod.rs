@@ -1,0 +1,321 @@
+//! The fast sweep: the same law as [`crate::kernel::Kernel::ring_reference`], bit for bit, laid
+//! out and scheduled for speed.
+//!
+//! Three things make it fast (see `plan` for the geometry):
+//! - **Runs.** Each ring is computed as a few long contiguous runs, in an upright copy of the
+//!   lattice for the ring's horizontal segments and a transposed copy for its vertical ones, so
+//!   a column of a corner leader's ring is as cheap as a row. The kernel is plain contiguous
+//!   loads and adds over `(x, y)` pairs, vectorised across cells.
+//! - **In place, ring after ring.** A ring's targets go to a scratch buffer, then back: when
+//!   ring `r` is computed, inner rings hold step `m`, ring `r` and outer rings step `m - 1`,
+//!   which is the dependency rule itself; fictitious cells keep their source's step `m - 1`
+//!   value until no cell of step `m` reads it any more (ring `r(source) + g` is done).
+//! - **Temporal blocking.** Step `m + 1`'s ring `r` needs step `m` only up to ring `r + g`, so
+//!   [`RingField::advance`] carries `K` steps through the rings on a skewed wavefront: ring `r`
+//!   of step `m + k` runs at wave `r + 2 g k`. The few rings in flight stay in cache and the
+//!   lattice streams through memory once per `K` steps. The skew is `2 g` rather than `g` so
+//!   that step `m` has finished ring `r + g` (the last reader of an old fictitious value sourced
+//!   in ring `r`) before step `m + 1` reaches ring `r - g` (the first reader of the new one).
+//!
+//! Every cell sums its neighbours in the fixed order of [`crate::law::FIRST_OFFSETS`] then
+//! [`crate::law::SECOND_OFFSETS`], one lane per cell, and combines them as
+//! [`crate::Coefficients::combine`] does; so results equal the reference path's to the bit.
+
+mod plan;
+mod simd;
+
+pub use simd::Isa;
+
+use crate::lattice::{Grid, Rings};
+use crate::law::Law;
+use plan::{Plan, Sums};
+use simd::RunFn;
+
+/// Which implementation of the ring sweep an engine uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SweepPath {
+    /// [`crate::kernel::Kernel::ring_reference`] on padded row-major arrays, one step at a time:
+    /// the executable statement of MODEL.md that everything else is checked against.
+    Reference,
+    /// The fast sweep with the best kernel this CPU runs ([`Isa::detect`]).
+    #[default]
+    Fast,
+    /// The fast sweep forced to one kernel variant (for tests and comparisons).
+    FastWith(Isa),
+}
+
+impl SweepPath {
+    /// The kernel variant of a fast path; `None` for the reference path.
+    pub fn isa(self) -> Option<Isa> {
+        match self {
+            SweepPath::Reference => None,
+            SweepPath::Fast => Some(Isa::detect()),
+            SweepPath::FastWith(isa) => Some(isa),
+        }
+    }
+}
+
+/// One history's displacement field in the fast layout, with its plan.
+///
+/// A field for rings `lo..hi` (an agent's band) also stores the halo rings `lo - g..lo` and
+/// `hi..hi + g`, which its owner sets with [`RingField::set_rings`] before they are read.
+#[derive(Debug, Clone)]
+pub struct RingField {
+    plan: Plan,
+    grid: Grid,
+    /// Interleaved `x, y` per location.
+    buf: Vec<f64>,
+    /// A ring's targets before they are stored.
+    scratch: Vec<f64>,
+    coeffs: [f64; 2],
+    run: RunFn,
+    /// Primary locations of ring 0, when stored.
+    ring0: Vec<u32>,
+}
+
+impl RingField {
+    /// The field of `rings` under `law` computing rings `lo.max(1)..hi`, at zero displacement.
+    pub fn new(grid: &Grid, rings: &Rings, law: Law, lo: usize, hi: usize, isa: Isa) -> RingField {
+        let plan = Plan::new(grid, rings, law, lo, hi);
+        let run = match plan.sums {
+            Sums::First => simd::select::<8, 0>(isa),
+            Sums::Second => simd::select::<0, 16>(isa),
+            Sums::Both => simd::select::<8, 16>(isa),
+        };
+        let c = law.coefficients();
+        let ring0 = if plan.available.0 == 0 {
+            rings
+                .ring(0)
+                .iter()
+                .map(|&p| plan.primary_of[true_index(grid, p as usize)])
+                .collect()
+        } else {
+            Vec::new()
+        };
+        RingField {
+            buf: vec![0.0; 2 * plan.locations],
+            scratch: vec![0.0; 2 * plan.scratch],
+            plan,
+            grid: *grid,
+            coeffs: [c.c1, c.c2],
+            run,
+            ring0,
+        }
+    }
+
+    /// Heap bytes held (field and plan).
+    pub fn bytes(&self) -> usize {
+        16 * self.plan.locations + self.plan.bytes() + 4 * self.ring0.len()
+    }
+
+    /// Number of storage locations (cells, their seam copies and fictitious cells).
+    pub fn locations(&self) -> usize {
+        self.plan.locations
+    }
+
+    /// Computes ring `r` (one this field computes) from the field as it stands, stores it and
+    /// refreshes its seam copies. Fictitious cells are left alone (see
+    /// [`RingField::refresh_ghosts`]).
+    pub fn compute_ring(&mut self, r: usize) {
+        let plan = &self.plan;
+        assert!(
+            (plan.computed.0..plan.computed.1).contains(&r),
+            "ring {r} is not computed by this field"
+        );
+        let slots = plan.slots;
+        let runs = &plan.runs[plan.run_start[r] as usize..plan.run_start[r + 1] as usize];
+        let base = self.buf.as_ptr();
+        let scratch = self.scratch.as_mut_ptr();
+        let mut ptrs = [std::ptr::null::<f64>(); 24];
+        for run in runs {
+            let ins = &plan.ins[run.ins as usize..run.ins as usize + slots];
+            for (ptr, &at) in ptrs.iter_mut().zip(ins) {
+                // SAFETY: `Plan::check` bounds every input range by the field's length.
+                *ptr = unsafe { base.add(2 * at as usize) };
+            }
+            // SAFETY: `Plan::check` bounds every input range by the field and every output
+            // range by the scratch, a different allocation.
+            unsafe {
+                (self.run)(
+                    scratch.add(2 * run.scratch as usize),
+                    &ptrs[..slots],
+                    2 * run.len as usize,
+                    self.coeffs,
+                )
+            };
+        }
+        for run in runs {
+            let (out, at, len) = (
+                2 * run.out as usize,
+                2 * run.scratch as usize,
+                2 * run.len as usize,
+            );
+            self.buf[out..out + len].copy_from_slice(&self.scratch[at..at + len]);
+        }
+        copy(&mut self.buf, &plan.seams, &plan.seam_start, r);
+    }
+
+    /// Fictitious cells whose source is in ring `r` take their source's value.
+    pub fn refresh_ghosts(&mut self, r: usize) {
+        copy(&mut self.buf, &self.plan.ghosts, &self.plan.ghost_start, r);
+    }
+
+    /// Every stored fictitious cell takes its source's value.
+    pub fn refresh_all_ghosts(&mut self) {
+        let (a, b) = self.plan.available;
+        for r in a..b {
+            self.refresh_ghosts(r);
+        }
+    }
+
+    /// Sets every cell of ring 0 (the leader set) to `d`, with its seam copies.
+    pub fn set_leaders(&mut self, d: [f64; 2]) {
+        assert_eq!(self.plan.available.0, 0, "ring 0 is not stored here");
+        for &at in &self.ring0 {
+            self.buf[2 * at as usize] = d[0];
+            self.buf[2 * at as usize + 1] = d[1];
+        }
+        copy(&mut self.buf, &self.plan.seams, &self.plan.seam_start, 0);
+    }
+
+    /// Sets rings `a..b` from `xs`, `ys` in ring order (as [`Rings::rings`]), with their seam
+    /// copies; fictitious cells are left alone.
+    pub fn set_rings(&mut self, rings: &Rings, a: usize, b: usize, xs: &[f64], ys: &[f64]) {
+        let cells = rings.rings(a, b);
+        assert!(xs.len() == cells.len() && ys.len() == cells.len());
+        for ((&p, &x), &y) in cells.iter().zip(xs).zip(ys) {
+            let at = self.plan.primary_of[true_index(&self.grid, p as usize)];
+            assert_ne!(at, u32::MAX, "ring not stored by this field");
+            self.buf[2 * at as usize] = x;
+            self.buf[2 * at as usize + 1] = y;
+        }
+        for r in a..b {
+            copy(&mut self.buf, &self.plan.seams, &self.plan.seam_start, r);
+        }
+    }
+
+    /// Rings `a..b` into `xs`, `ys` in ring order.
+    pub fn get_rings(&self, rings: &Rings, a: usize, b: usize, xs: &mut [f64], ys: &mut [f64]) {
+        let cells = rings.rings(a, b);
+        assert!(xs.len() == cells.len() && ys.len() == cells.len());
+        for ((&p, x), y) in cells.iter().zip(xs).zip(ys) {
+            let at = self.plan.primary_of[true_index(&self.grid, p as usize)] as usize;
+            *x = self.buf[2 * at];
+            *y = self.buf[2 * at + 1];
+        }
+    }
+
+    /// The displacement of the padded cell `p` (a fictitious cell gives its source's).
+    #[inline]
+    pub fn get(&self, p: usize) -> [f64; 2] {
+        let at = self.plan.primary_of[true_index(&self.grid, p)] as usize;
+        [self.buf[2 * at], self.buf[2 * at + 1]]
+    }
+
+    /// Padded row-major `(ux, uy)`, fictitious cells as their sources (a field over all rings).
+    pub fn export(&self) -> (Vec<f64>, Vec<f64>) {
+        let cells = self.grid.padded_cells();
+        let (mut ux, mut uy) = (vec![0.0; cells], vec![0.0; cells]);
+        for p in 0..cells {
+            [ux[p], uy[p]] = self.get(p);
+        }
+        (ux, uy)
+    }
+
+    /// Loads padded row-major `(ux, uy)` into every stored cell (fictitious cells from their
+    /// sources).
+    pub fn load(&mut self, rings: &Rings, ux: &[f64], uy: &[f64]) {
+        let (a, b) = self.plan.available;
+        let cells = rings.rings(a, b);
+        let xs: Vec<f64> = cells.iter().map(|&p| ux[p as usize]).collect();
+        let ys: Vec<f64> = cells.iter().map(|&p| uy[p as usize]).collect();
+        self.set_rings(rings, a, b, &xs, &ys);
+        self.refresh_all_ghosts();
+    }
+
+    /// Advances a field over all rings (an engine's) by `ds.len()` steps, the leader set at
+    /// `ds[k]` in the `k`-th, on the skewed wavefront: ring `r` of step `k` at wave
+    /// `r + 2 g k`, fictitious cells sourced in ring `r` refreshed right after ring `r + g`.
+    pub fn advance(&mut self, ds: &[[f64; 2]]) {
+        assert_eq!(self.plan.available.0, 0, "advance needs the whole lattice");
+        let last = self.plan.computed.1.saturating_sub(1);
+        let g = self.plan.depth;
+        let Some(tail) = ds.len().checked_sub(1) else {
+            return;
+        };
+        for wave in 0..=last + g + tail * 2 * g {
+            for (k, &d) in ds.iter().enumerate() {
+                let Some(r) = wave.checked_sub(2 * g * k) else {
+                    break;
+                };
+                if r > last + g {
+                    continue;
+                }
+                if r == 0 {
+                    self.set_leaders(d);
+                } else if r <= last {
+                    self.compute_ring(r);
+                }
+                if r >= g {
+                    self.refresh_ghosts(r - g);
+                }
+            }
+        }
+    }
+
+    /// How many steps [`RingField::advance`] should carry at once so that the rings in flight
+    /// stay within about `budget` bytes of cache.
+    pub fn block_steps(&self, rings: &Rings, budget: usize) -> usize {
+        let ring_bytes = 16 * rings.widest().max(1);
+        let g = self.plan.depth;
+        let rings_fit = budget / ring_bytes;
+        (rings_fit.saturating_sub(2 * g + 1) / (2 * g)).clamp(1, 32)
+    }
+}
+
+/// Applies the copies `[dst, src]` of ring `r`.
+fn copy(buf: &mut [f64], copies: &[[u32; 2]], start: &[u32], r: usize) {
+    for &[dst, src] in &copies[start[r] as usize..start[r + 1] as usize] {
+        let (d, s) = (2 * dst as usize, 2 * src as usize);
+        buf[d] = buf[s];
+        buf[d + 1] = buf[s + 1];
+    }
+}
+
+#[inline]
+fn true_index(grid: &Grid, p: usize) -> usize {
+    let (i, j) = grid.coords(p);
+    let last = grid.size() as isize - 1;
+    (j.clamp(0, last) * grid.size() as isize + i.clamp(0, last)) as usize
+}
+
+#[doc(hidden)]
+pub fn microbench_kernel(cells: usize, rows_apart: usize, reps: usize, isa: Isa) -> f64 {
+    let run = simd::select::<8, 16>(isa);
+    let stride = 2 * (cells + 8);
+    let buf = vec![1.0f64; stride * (rows_apart * 5 + 2)];
+    let mut out = vec![0.0f64; 2 * cells];
+    let mut ptrs = Vec::new();
+    for (di, dj) in crate::law::FIRST_OFFSETS
+        .iter()
+        .chain(&crate::law::SECOND_OFFSETS)
+    {
+        let row = (2 + dj) as usize * rows_apart;
+        ptrs.push(buf[row * stride + (4 + di) as usize * 2..].as_ptr());
+    }
+    let cpu = || -> u64 {
+        std::fs::read_to_string("/proc/thread-self/schedstat")
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let t = cpu();
+    for _ in 0..reps {
+        unsafe { run(out.as_mut_ptr(), &ptrs, 2 * cells, [1.0 / 24.0, 1.0 / 24.0]) };
+        std::hint::black_box(&mut out);
+    }
+    (cpu() - t) as f64 / (reps * cells) as f64
+}

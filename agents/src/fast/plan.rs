@@ -1,0 +1,421 @@
+//! The geometry of the fast sweep, worked out once per history: where each cell is stored, which
+//! contiguous runs a ring is computed in, and which copies keep duplicated cells current.
+//!
+//! Storage is two "orientations" of ragged rows. Orientation `H` holds lattice row `j` as a row;
+//! orientation `V` holds lattice column `i` as a row (a transposed copy). A ring is mostly long
+//! straight segments: rows where its distance to the leader set is vertical, columns where it is
+//! horizontal. Each cell to compute is assigned to the orientation in which its ring's segment
+//! through it is longer, so both kinds of segments become contiguous runs in memory. A row of an
+//! orientation holds only the columns its cells and their neighbours need (so the lower-right
+//! triangle of a corner leader's lattice is stored once, transposed, and the upper-left once,
+//! upright).
+//!
+//! Every cell that appears in storage has one *primary* location, where it is computed or set.
+//! Any other location holding it is a copy: a *seam* copy (a neighbour needed across the H/V
+//! seam), refreshed as soon as its ring is computed or set, or a fictitious cell, which holds its
+//! source's value and is refreshed when the step no longer needs the old one (see `RingField`).
+//!
+//! A run is a maximal stretch of one storage row whose cells are computed, share a ring and
+//! are stored there as primaries. The field is updated in place, ring after ring, with the
+//! ring's targets going to a scratch buffer first: so when ring `r` is computed, inner rings
+//! already hold the new step, ring `r` and outer rings the previous one, exactly the dependency
+//! rule of MODEL.md, with no per-cell or per-neighbour test.
+
+use crate::lattice::{Grid, Rings};
+use crate::law::{FIRST_OFFSETS, Law, SECOND_OFFSETS};
+
+/// Which neighbour sums a law uses (the same choice as `Kernel::ring_reference`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Sums {
+    /// First neighbours only (`c2 == 0`): 8 slots.
+    First,
+    /// Second neighbours only (`c1 == 0`): 16 slots.
+    Second,
+    /// Both: 8 then 16 slots.
+    Both,
+}
+
+impl Sums {
+    pub(crate) fn of(law: Law) -> Sums {
+        let c = law.coefficients();
+        match (c.c1 != 0.0, c.c2 != 0.0) {
+            (true, false) => Sums::First,
+            (false, true) => Sums::Second,
+            _ => Sums::Both,
+        }
+    }
+
+    /// Neighbour offsets `(di, dj)` in summation order: the first fold, then the second.
+    fn offsets(self) -> Vec<(isize, isize)> {
+        match self {
+            Sums::First => FIRST_OFFSETS.to_vec(),
+            Sums::Second => SECOND_OFFSETS.to_vec(),
+            Sums::Both => FIRST_OFFSETS
+                .iter()
+                .chain(&SECOND_OFFSETS)
+                .copied()
+                .collect(),
+        }
+    }
+}
+
+/// One run: `len` consecutive locations from `out`, all of one ring.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Run {
+    /// First output location.
+    pub out: u32,
+    /// Number of cells.
+    pub len: u32,
+    /// Where the run's targets go in the ring's scratch (in cells).
+    pub scratch: u32,
+    /// Slot `k`'s first input location is `Plan::ins[ins + k]`.
+    pub ins: u32,
+}
+
+/// The precomputed schedule of one history on one range of rings.
+#[derive(Debug, Clone)]
+pub(crate) struct Plan {
+    pub sums: Sums,
+    /// Neighbour slots per cell: 8, 16 or 24.
+    pub slots: usize,
+    /// The law's reach `g`: ring `r` reads rings `r - g ..= r + g`.
+    pub depth: usize,
+    /// Number of storage locations (each holds an `(x, y)` pair).
+    pub locations: usize,
+    /// Rings computed here: `computed.0 .. computed.1`.
+    pub computed: (usize, usize),
+    /// Rings whose cells are stored (computed rings and their halos).
+    pub available: (usize, usize),
+    /// Runs of ring `r`: `runs[run_start[r]..run_start[r + 1]]`.
+    pub runs: Vec<Run>,
+    pub run_start: Vec<u32>,
+    pub ins: Vec<u32>,
+    /// Cells of the largest ring's runs: the scratch a ring needs.
+    pub scratch: usize,
+    /// Seam copies `[copy, primary]` of ring `r`: `seams[seam_start[r]..seam_start[r + 1]]`.
+    pub seams: Vec<[u32; 2]>,
+    pub seam_start: Vec<u32>,
+    /// Fictitious cells `[ghost, source primary]` whose source is in ring `r`, likewise.
+    pub ghosts: Vec<[u32; 2]>,
+    pub ghost_start: Vec<u32>,
+    /// Primary location of each true cell (row-major `j * size + i`), `u32::MAX` if not stored.
+    pub primary_of: Vec<u32>,
+}
+
+/// Ragged rows of the two orientations; row `y` of orientation `o` spans `lo..=hi`.
+struct Layout {
+    g: i64,
+    lo: [Vec<i64>; 2],
+    hi: [Vec<i64>; 2],
+    base: [Vec<u64>; 2],
+}
+
+impl Layout {
+    fn new(rows: usize, g: i64) -> Layout {
+        Layout {
+            g,
+            lo: [vec![i64::MAX; rows], vec![i64::MAX; rows]],
+            hi: [vec![i64::MIN; rows], vec![i64::MIN; rows]],
+            base: [vec![0; rows], vec![0; rows]],
+        }
+    }
+
+    fn include(&mut self, o: usize, x0: i64, x1: i64, y: i64) {
+        let yi = (y + self.g) as usize;
+        self.lo[o][yi] = self.lo[o][yi].min(x0);
+        self.hi[o][yi] = self.hi[o][yi].max(x1);
+    }
+
+    fn contains(&self, o: usize, x: i64, y: i64) -> bool {
+        let yi = (y + self.g) as usize;
+        (self.lo[o][yi]..=self.hi[o][yi]).contains(&x)
+    }
+
+    /// Lays the rows out one after the other (H then V); returns the number of locations.
+    fn place(&mut self) -> u64 {
+        let mut at = 0u64;
+        for o in 0..2 {
+            for yi in 0..self.lo[o].len() {
+                self.base[o][yi] = at;
+                if self.hi[o][yi] >= self.lo[o][yi] {
+                    at += (self.hi[o][yi] - self.lo[o][yi] + 1) as u64;
+                }
+            }
+        }
+        at
+    }
+
+    fn loc(&self, o: usize, x: i64, y: i64) -> u32 {
+        debug_assert!(
+            self.contains(o, x, y),
+            "location ({x}, {y}) of orientation {o}"
+        );
+        let yi = (y + self.g) as usize;
+        (self.base[o][yi] + (x - self.lo[o][yi]) as u64) as u32
+    }
+}
+
+/// Orientation coordinates of lattice cell `(i, j)`: `H` is `(i, j)`, `V` is `(j, i)`.
+#[inline]
+fn orient(o: usize, a: i64, b: i64) -> (i64, i64) {
+    if o == 0 { (a, b) } else { (b, a) }
+}
+
+impl Plan {
+    /// The plan for computing rings `lo.max(1)..hi` of `rings` under `law`; rings `lo - g..lo`
+    /// and `hi..hi + g` are stored as halos (set from outside), and ring 0 when `lo == 0`.
+    pub(crate) fn new(grid: &Grid, rings: &Rings, law: Law, lo: usize, hi: usize) -> Plan {
+        let n = grid.size();
+        let g = law.depth();
+        assert!(
+            grid.depth() >= g,
+            "fictitious frame too shallow for the law"
+        );
+        let sums = Sums::of(law);
+        let offsets = sums.offsets();
+        let slots = offsets.len();
+        let max_ring = rings.max_ring();
+        let (clo, chi) = (lo.max(1) as u32, hi.min(max_ring + 1) as u32);
+        let (alo, ahi) = (
+            lo.saturating_sub(g) as u32,
+            (hi + g).min(max_ring + 1) as u32,
+        );
+        let computed = |r: u32| (clo..chi).contains(&r);
+        let available = |r: u32| (alo..ahi).contains(&r);
+
+        let ring: Vec<u32> = (0..n * n)
+            .map(|k| rings.ring_of(grid, k % n, k / n) as u32)
+            .collect();
+        let (ni, gi) = (n as i64, g as i64);
+
+        // Orientation of each stored cell: 0 (H) or 1 (V); 2 for cells not stored.
+        let mut orientation = vec![2u8; n * n];
+        {
+            // Length of the same-ring vertical segment through each cell: counted from below,
+            // then from above; horizontal segments row by row.
+            let mut up = vec![1u32; n * n];
+            for j in 1..n {
+                for i in 0..n {
+                    if ring[(j - 1) * n + i] == ring[j * n + i] {
+                        up[j * n + i] = up[(j - 1) * n + i] + 1;
+                    }
+                }
+            }
+            let mut down = vec![0u32; n];
+            let mut left = vec![0u32; n];
+            for j in (0..n).rev() {
+                let row = &ring[j * n..(j + 1) * n];
+                for i in 0..n {
+                    left[i] = if i > 0 && row[i - 1] == row[i] {
+                        left[i - 1] + 1
+                    } else {
+                        1
+                    };
+                }
+                let mut right = 0u32;
+                for i in (0..n).rev() {
+                    right = if i + 1 < n && row[i + 1] == row[i] {
+                        right + 1
+                    } else {
+                        1
+                    };
+                    let horizontal = left[i] + right - 1;
+                    down[i] = if j + 1 < n && ring[(j + 1) * n + i] == row[i] {
+                        down[i] + 1
+                    } else {
+                        1
+                    };
+                    let vertical = up[j * n + i] + down[i] - 1;
+                    if computed(row[i]) {
+                        orientation[j * n + i] = if horizontal >= vertical { 0 } else { 1 };
+                    }
+                }
+            }
+        }
+
+        // Row extents: every computed cell and every neighbour it reads, in its orientation.
+        let mut layout = Layout::new(n + 2 * g, gi);
+        for j in 0..ni {
+            for i in 0..ni {
+                let o = orientation[(j * ni + i) as usize];
+                if o < 2 {
+                    let (x, y) = orient(o as usize, i, j);
+                    for dy in -gi..=gi {
+                        layout.include(o as usize, x - gi, x + gi, y + dy);
+                    }
+                }
+            }
+        }
+        // Cells set from outside (leaders, halo rings): stored where they are read, or upright.
+        for j in 0..ni {
+            for i in 0..ni {
+                let k = (j * ni + i) as usize;
+                let r = ring[k];
+                if available(r) && !computed(r) {
+                    orientation[k] = if layout.contains(0, i, j) {
+                        0
+                    } else if layout.contains(1, j, i) {
+                        1
+                    } else {
+                        layout.include(0, i, i, j);
+                        0
+                    };
+                }
+            }
+        }
+        let locations = layout.place();
+        assert!(
+            locations < (u32::MAX / 2) as u64,
+            "lattice too large for the fast sweep ({locations} locations)"
+        );
+        let locations = locations as usize;
+
+        let mut primary_of = vec![u32::MAX; n * n];
+        for j in 0..ni {
+            for i in 0..ni {
+                let k = (j * ni + i) as usize;
+                let o = orientation[k] as usize;
+                if o < 2 {
+                    let (x, y) = orient(o, i, j);
+                    primary_of[k] = layout.loc(o, x, y);
+                }
+            }
+        }
+
+        // Copies (seams and fictitious cells) and runs, storage row by storage row.
+        let mut seams_of: Vec<Vec<[u32; 2]>> = vec![Vec::new(); max_ring + 1];
+        let mut ghosts_of: Vec<Vec<[u32; 2]>> = vec![Vec::new(); max_ring + 1];
+        let mut runs_of: Vec<Vec<(Run, Vec<u32>)>> = vec![Vec::new(); max_ring + 1];
+        let o_offsets: [Vec<(i64, i64)>; 2] = [0, 1].map(|o| {
+            offsets
+                .iter()
+                .map(|&(di, dj)| orient(o, di as i64, dj as i64))
+                .collect()
+        });
+        for o in 0..2 {
+            for y in -gi..ni + gi {
+                let yi = (y + gi) as usize;
+                let (xlo, xhi) = (layout.lo[o][yi], layout.hi[o][yi]);
+                // The open run: (first x, ring).
+                let mut open: Option<(i64, u32)> = None;
+                let mut flush = |open: &mut Option<(i64, u32)>, end: i64| {
+                    if let Some((x0, r)) = open.take() {
+                        let ins = o_offsets[o]
+                            .iter()
+                            .map(|&(dx, dy)| layout.loc(o, x0 + dx, y + dy))
+                            .collect();
+                        let run = Run {
+                            out: layout.loc(o, x0, y),
+                            len: (end - x0) as u32,
+                            scratch: 0,
+                            ins: 0,
+                        };
+                        runs_of[r as usize].push((run, ins));
+                    }
+                };
+                for x in xlo..=xhi {
+                    let (i, j) = orient(o, x, y);
+                    let (si, sj) = (i.clamp(0, ni - 1), j.clamp(0, ni - 1));
+                    let src = (sj * ni + si) as usize;
+                    let here = layout.loc(o, x, y);
+                    let is_true = si == i && sj == j;
+                    if available(ring[src]) && primary_of[src] != here {
+                        let list = if is_true {
+                            &mut seams_of
+                        } else {
+                            &mut ghosts_of
+                        };
+                        list[ring[src] as usize].push([here, primary_of[src]]);
+                    }
+                    let key = (is_true && orientation[src] as usize == o && computed(ring[src]))
+                        .then_some(ring[src]);
+                    match (open, key) {
+                        (Some((_, r0)), Some(r)) if r0 == r => {}
+                        _ => {
+                            flush(&mut open, x);
+                            open = key.map(|r| (x, r));
+                        }
+                    }
+                }
+                flush(&mut open, xhi + 1);
+            }
+        }
+
+        let mut runs = Vec::new();
+        let mut ins = Vec::new();
+        let mut run_start = Vec::with_capacity(max_ring + 2);
+        let mut scratch = 0;
+        for list in runs_of {
+            run_start.push(runs.len() as u32);
+            let mut at = 0u32;
+            for (mut run, slots_in) in list {
+                run.ins = ins.len() as u32;
+                run.scratch = at;
+                at += run.len;
+                ins.extend(slots_in);
+                runs.push(run);
+            }
+            scratch = scratch.max(at as usize);
+        }
+        run_start.push(runs.len() as u32);
+        let flatten = |lists: Vec<Vec<[u32; 2]>>| {
+            let mut flat = Vec::new();
+            let mut start = Vec::with_capacity(lists.len() + 1);
+            for list in lists {
+                start.push(flat.len() as u32);
+                flat.extend(list);
+            }
+            start.push(flat.len() as u32);
+            (flat, start)
+        };
+        let (seams, seam_start) = flatten(seams_of);
+        let (ghosts, ghost_start) = flatten(ghosts_of);
+
+        let plan = Plan {
+            sums,
+            slots,
+            depth: g,
+            locations,
+            computed: (clo as usize, chi as usize),
+            available: (alo as usize, ahi as usize),
+            runs,
+            run_start,
+            ins,
+            scratch,
+            seams,
+            seam_start,
+            ghosts,
+            ghost_start,
+            primary_of,
+        };
+        plan.check();
+        plan
+    }
+
+    /// The invariants the unsafe run kernel relies on: every range in bounds.
+    fn check(&self) {
+        let l = self.locations as u64;
+        for run in &self.runs {
+            let (out, len) = (run.out as u64, run.len as u64);
+            assert!(len > 0 && out + len <= l, "run out of bounds");
+            assert!(run.scratch as u64 + len <= self.scratch as u64);
+            for k in 0..self.slots {
+                let at = self.ins[run.ins as usize + k] as u64;
+                assert!(at + len <= l, "run input out of bounds");
+            }
+        }
+        for c in self.seams.iter().chain(&self.ghosts) {
+            assert!((c[0] as u64) < l && (c[1] as u64) < l && c[0] != c[1]);
+        }
+    }
+
+    /// Heap bytes of the plan (without the fields it schedules).
+    pub(crate) fn bytes(&self) -> usize {
+        self.runs.len() * std::mem::size_of::<Run>()
+            + self.ins.len() * 4
+            + (self.seams.len() + self.ghosts.len()) * 8
+            + self.primary_of.len() * 4
+            + (self.run_start.len() + self.seam_start.len() + self.ghost_start.len()) * 4
+            + 16 * self.scratch
+    }
+}

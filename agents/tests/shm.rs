@@ -1,0 +1,584 @@
+//! Conformance of the shared-memory transport: real `swarm-agent` processes, driven runs equal
+//! the single engine bit for bit; a killed agent is reported and nothing is left behind.
+//!
+//! Every test has its own service prefix, a watchdog that aborts the test binary instead of
+//! hanging (agents notice their parent is gone and exit), and reaps its children on drop.
+
+use std::path::PathBuf;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+use swarm_agents::band::Assembler;
+use swarm_agents::shm::{
+    ShmCoordinator, ShmOptions, read_scenario_file, unique_prefix, write_scenario_file,
+};
+use swarm_agents::threads::ThreadsCoordinator;
+use swarm_agents::transport::{
+    CoordinatorLink, DriveError, DriveOptions, LinkError, StepReport, drive,
+};
+use swarm_agents::wire::{Done, StepCmd, cmd};
+use swarm_agents::{Engine, Law, LeaderSpec, Motion, Scenario};
+
+/// Aborts the whole test binary if the test is still running after `limit`.
+struct Watchdog {
+    _done: mpsc::Sender<()>,
+}
+
+impl Watchdog {
+    fn new(name: &'static str, limit: Duration) -> Watchdog {
+        let (tx, rx) = mpsc::channel::<()>();
+        std::thread::spawn(move || {
+            if let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(limit) {
+                eprintln!("watchdog: test `{name}` still running after {limit:?}; aborting");
+                std::process::abort();
+            }
+        });
+        Watchdog { _done: tx }
+    }
+}
+
+/// A scenario file in a temporary directory, removed on drop.
+struct ScenarioFile {
+    _dir: tempfile::TempDir,
+    path: PathBuf,
+}
+
+impl ScenarioFile {
+    fn new(s: &Scenario) -> ScenarioFile {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("scenario.txt");
+        write_scenario_file(&path, s).unwrap();
+        ScenarioFile { _dir: dir, path }
+    }
+}
+
+fn options(file: &ScenarioFile, agents: usize, window: usize, collect: bool) -> ShmOptions {
+    ShmOptions {
+        agent_exe: PathBuf::from(env!("CARGO_BIN_EXE_swarm-agent")),
+        scene_path: file.path.clone(),
+        agents,
+        window,
+        collect,
+        prefix: unique_prefix("test"),
+        steps_override: None,
+    }
+}
+
+fn engine_run(s: &Scenario, steps: u64) -> Vec<Vec<f64>> {
+    let mut e = Engine::new(s).unwrap();
+    (0..steps)
+        .map(|_| {
+            e.advance();
+            e.positions()
+        })
+        .collect()
+}
+
+/// Drives `link` through `1..=steps`, collecting every configuration.
+fn collect_run(
+    link: &mut dyn CoordinatorLink,
+    s: &Scenario,
+    agents: usize,
+    steps: u64,
+    window: u64,
+) -> Result<Vec<Vec<f64>>, DriveError> {
+    let mut asm = Assembler::new(s, agents).unwrap();
+    let engine = Engine::new(s).unwrap();
+    let mut out = Vec::new();
+    let opts = DriveOptions {
+        agents,
+        first: 1,
+        last: steps,
+        window,
+        collect: true,
+        hang_after: Duration::from_secs(30),
+    };
+    let done = drive(
+        link,
+        opts,
+        Some(&mut asm),
+        &mut |m| Ok(engine.prescribed(m)),
+        &mut |report, asm| {
+            let mut conf = Vec::new();
+            asm.expect("collected")
+                .positions_into(&report.ds, &mut conf);
+            out.push(conf);
+            Ok(())
+        },
+        &|| false,
+    )?;
+    assert_eq!(done, steps);
+    Ok(out)
+}
+
+fn shm_run(s: &Scenario, agents: usize, steps: u64, window: usize) -> Vec<Vec<f64>> {
+    let file = ScenarioFile::new(s);
+    let opts = options(&file, agents, window, true);
+    let mut link = ShmCoordinator::spawn(&opts)
+        .unwrap_or_else(|e| panic!("{agents} agents: spawning failed: {e}"));
+    let out = collect_run(&mut link, s, agents, steps, window as u64)
+        .unwrap_or_else(|e| panic!("{agents} agents: {e}"));
+    let statuses = link.shutdown(Duration::from_secs(10));
+    assert_eq!(statuses.len(), agents, "every agent reaped: {statuses:?}");
+    for (k, status) in statuses {
+        assert!(
+            status.success(),
+            "agent {k} of {agents} exited with {status}"
+        );
+    }
+    out
+}
+
+fn first_difference(
+    s: &Scenario,
+    agents: usize,
+    want: &[Vec<f64>],
+    got: &[Vec<f64>],
+) -> Option<String> {
+    for (m, (w, g)) in want.iter().zip(got).enumerate() {
+        for (k, (a, b)) in w.iter().zip(g).enumerate() {
+            if a.to_bits() != b.to_bits() {
+                return Some(format!(
+                    "{agents} agents, step {} cell ({}, {}) {}: engine {a}, shm {b}",
+                    m + 1,
+                    (k / 2) % s.size,
+                    (k / 2) / s.size,
+                    if k % 2 == 0 { "x" } else { "y" }
+                ));
+            }
+        }
+    }
+    (want.len() != got.len()).then(|| {
+        format!(
+            "{agents} agents: {} steps against {}",
+            want.len(),
+            got.len()
+        )
+    })
+}
+
+fn check_agents(name: &'static str, s: &Scenario, steps: u64) {
+    let _w = Watchdog::new(name, Duration::from_secs(180));
+    let want = engine_run(s, steps);
+    for (agents, window) in [(1, 1), (2, 3), (3, 2), (8, 4)] {
+        let got = shm_run(s, agents, steps, window);
+        if let Some(diff) = first_difference(s, agents, &want, &got) {
+            panic!("{name}: {diff}");
+        }
+    }
+}
+
+fn one_set(law: Law, cell: (u32, u32), motion: Motion) -> Scenario {
+    Scenario {
+        size: 40,
+        law,
+        leaders: vec![LeaderSpec {
+            cells: vec![cell],
+            motion,
+        }],
+    }
+}
+
+#[test]
+fn fni_over_shm_is_bit_identical() {
+    let s = one_set(
+        Law::FNI,
+        (0, 0),
+        Motion::uniform(0.05, [1.0, 1.0], None).unwrap(),
+    );
+    check_agents("fni", &s, 30);
+}
+
+#[test]
+fn sni_over_shm_is_bit_identical() {
+    let s = one_set(
+        Law::SNI,
+        (39, 5),
+        Motion::accelerated(0.01, 0.003, [-1.0, 0.25], Some(20)).unwrap(),
+    );
+    check_agents("sni", &s, 30);
+}
+
+#[test]
+fn mi_over_shm_is_bit_identical() {
+    let s = one_set(
+        Law::MI,
+        (3, 2),
+        Motion::waypoints(vec![(5, [0.5, 0.1]), (12, [0.2, -0.7]), (25, [1.0, 1.0])]).unwrap(),
+    );
+    check_agents("mi", &s, 30);
+}
+
+#[test]
+fn superposed_sets_over_shm_are_bit_identical() {
+    let s = Scenario {
+        size: 40,
+        law: Law::MI,
+        leaders: vec![
+            LeaderSpec {
+                cells: vec![(0, 0), (1, 0)],
+                motion: Motion::uniform(0.03, [1.0, 0.3], None).unwrap(),
+            },
+            LeaderSpec {
+                cells: vec![(39, 39)],
+                motion: Motion::accelerated(0.0, 0.002, [-0.5, -1.0], Some(15)).unwrap(),
+            },
+        ],
+    };
+    check_agents("superposed", &s, 30);
+}
+
+/// A link that kills one agent (SIGKILL through its `Child`) as the command for `at` goes out.
+struct KillAt {
+    inner: ShmCoordinator,
+    at: u64,
+    victim: usize,
+    killed: Option<Instant>,
+}
+
+impl CoordinatorLink for KillAt {
+    fn broadcast(&mut self, c: &StepCmd) -> Result<(), LinkError> {
+        if c.kind == cmd::STEP && c.step == self.at && self.killed.is_none() {
+            self.inner.kill_agent(self.victim);
+            self.killed = Some(Instant::now());
+        }
+        self.inner.broadcast(c)
+    }
+    fn next_done(&mut self, timeout: Duration) -> Result<Option<Done>, LinkError> {
+        self.inner.next_done(timeout)
+    }
+    fn recv_block(
+        &mut self,
+        agent: usize,
+        step: u64,
+        timeout: Duration,
+        f: &mut dyn FnMut(&[f64]),
+    ) -> Result<bool, LinkError> {
+        self.inner.recv_block(agent, step, timeout, f)
+    }
+    fn dead_agents(&mut self) -> Vec<usize> {
+        self.inner.dead_agents()
+    }
+}
+
+#[test]
+fn a_killed_agent_is_reported_and_nothing_is_left_behind() {
+    use std::os::unix::process::ExitStatusExt;
+    let _w = Watchdog::new("kill", Duration::from_secs(120));
+    let s = one_set(
+        Law::MI,
+        (0, 0),
+        Motion::uniform(0.01, [1.0, 0.0], None).unwrap(),
+    );
+    let file = ScenarioFile::new(&s);
+    let agents = 3;
+    for collect in [false, true] {
+        let opts = options(&file, agents, 3, collect);
+        let inner = ShmCoordinator::spawn(&opts).unwrap();
+        let mut link = KillAt {
+            inner,
+            at: 200,
+            victim: 1,
+            killed: None,
+        };
+        let mut asm = Assembler::new(&s, agents).unwrap();
+        let engine = Engine::new(&s).unwrap();
+        let result = drive(
+            &mut link,
+            DriveOptions {
+                agents,
+                first: 1,
+                last: u64::MAX / 2,
+                window: 3,
+                collect,
+                hang_after: Duration::from_secs(30),
+            },
+            collect.then_some(&mut asm),
+            &mut |m| Ok(engine.prescribed(m)),
+            &mut |_: &StepReport, _| Ok(()),
+            &|| false,
+        );
+        let detected = link.killed.expect("the run reached the kill").elapsed();
+        match result {
+            Err(DriveError::AgentDied { agent, step, why }) => {
+                assert_eq!(agent, 1, "the killed agent is the one reported");
+                eprintln!(
+                    "collect={collect}: agent {agent} death detected {detected:?} after the kill (step {step}: {why})"
+                );
+            }
+            other => panic!("expected AgentDied for agent 1, got {other:?}"),
+        }
+        let statuses = link.inner.shutdown(Duration::from_secs(5));
+        assert_eq!(
+            statuses.len(),
+            agents,
+            "every agent reaped after shutdown: {statuses:?}"
+        );
+        let victim = statuses.iter().find(|(k, _)| *k == 1).unwrap().1;
+        assert_eq!(victim.signal(), Some(9), "the victim died of SIGKILL");
+    }
+    // The killed run left stale resources behind; a new run starts regardless.
+    let want = engine_run(&s, 10);
+    let got = shm_run(&s, 2, 10, 2);
+    assert_eq!(first_difference(&s, 2, &want, &got), None);
+}
+
+#[test]
+fn two_runs_at_once_do_not_interfere() {
+    let _w = Watchdog::new("two runs", Duration::from_secs(120));
+    let a = one_set(
+        Law::FNI,
+        (10, 10),
+        Motion::uniform(0.02, [0.0, 1.0], None).unwrap(),
+    );
+    let b = one_set(
+        Law::SNI,
+        (0, 39),
+        Motion::uniform(0.04, [1.0, -1.0], None).unwrap(),
+    );
+    let runs: Vec<_> = [(a, 3), (b, 4)]
+        .into_iter()
+        .map(|(s, agents)| {
+            std::thread::spawn(move || {
+                let want = engine_run(&s, 40);
+                let got = shm_run(&s, agents, 40, 3);
+                first_difference(&s, agents, &want, &got)
+            })
+        })
+        .collect();
+    for r in runs {
+        assert_eq!(r.join().unwrap(), None);
+    }
+}
+
+#[test]
+fn a_missing_agent_executable_is_a_clear_error() {
+    let _w = Watchdog::new("missing exe", Duration::from_secs(60));
+    let s = one_set(Law::FNI, (0, 0), Motion::Live);
+    let file = ScenarioFile::new(&s);
+    let mut opts = options(&file, 2, 2, false);
+    opts.agent_exe = PathBuf::from("/nonexistent/swarm-agent");
+    let e = ShmCoordinator::spawn(&opts).unwrap_err();
+    assert!(e.to_string().contains("spawning agent 0"), "{e}");
+}
+
+#[test]
+fn an_agent_that_cannot_start_fails_the_handshake_naming_it() {
+    let _w = Watchdog::new("bad scenario", Duration::from_secs(60));
+    // SNI on 3 x 3 from a corner: 3 rings cannot make 2 bands 2 rings deep, so every agent
+    // exits at once.
+    let s = Scenario {
+        size: 3,
+        ..one_set(Law::SNI, (0, 0), Motion::Live)
+    };
+    let file = ScenarioFile::new(&s);
+    let opts = options(&file, 2, 2, false);
+    let e = ShmCoordinator::spawn(&opts).unwrap_err();
+    assert!(
+        matches!(&e, LinkError::PeerLost { peer, .. } if peer.starts_with("agent ")),
+        "{e}"
+    );
+}
+
+#[test]
+fn scenario_files_round_trip_exactly() {
+    let s = Scenario {
+        size: 17,
+        law: Law::weighted(0.1 + 0.2, 1.0 / 3.0).unwrap(),
+        leaders: vec![
+            LeaderSpec {
+                cells: vec![(0, 0), (16, 3)],
+                motion: Motion::uniform(0.1, [1.0, 3.0], Some(7)).unwrap(),
+            },
+            LeaderSpec {
+                cells: vec![(5, 5)],
+                motion: Motion::accelerated(f64::MIN_POSITIVE / 3.0, -0.0, [-2.0, 1e-300], None)
+                    .unwrap(),
+            },
+            LeaderSpec {
+                cells: vec![(8, 9)],
+                motion: Motion::waypoints(vec![
+                    (1, [-0.0, 1e308]),
+                    (4, [std::f64::consts::PI, 0.0]),
+                ])
+                .unwrap(),
+            },
+            LeaderSpec {
+                cells: vec![(1, 2)],
+                motion: Motion::Live,
+            },
+        ],
+    };
+    let file = ScenarioFile::new(&s);
+    let back = read_scenario_file(&file.path).unwrap();
+    assert_eq!(back, s);
+    // Debug shows -0.0 and every digit, so equal text means equal bits.
+    assert_eq!(format!("{back:?}"), format!("{s:?}"));
+}
+
+#[test]
+fn a_malformed_scenario_file_names_the_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.txt");
+    std::fs::write(
+        &path,
+        "swarm-scenario 1\nsize 10\nlaw 1.0 0.0\nset\ncells 1,x\nmotion live\nend\n",
+    )
+    .unwrap();
+    let e = read_scenario_file(&path).unwrap_err();
+    assert!(e.contains("line 5"), "{e}");
+}
+
+/// Cell updates per second, threads against shared memory, 1 and 2 agents (not a pass/fail
+/// test): `cargo test --release -p swarm-agents --test shm -- --ignored --nocapture shm_speed`.
+/// N = 1024 shows the compute-bound case; N = 64 shows the per-step cost of the transport.
+#[test]
+#[ignore]
+fn shm_speed() {
+    for (n, steps) in [(1024usize, 200u64), (64, 5000)] {
+        let s = Scenario {
+            size: n,
+            law: Law::FNI,
+            leaders: vec![LeaderSpec {
+                cells: vec![(0, 0)],
+                motion: Motion::uniform(0.01, [1.0, 1.0], None).unwrap(),
+            }],
+        };
+        let updates = (n * n) as f64 * steps as f64;
+        let engine_secs = {
+            let mut e = Engine::new(&s).unwrap();
+            let t = Instant::now();
+            for _ in 0..steps {
+                e.advance();
+            }
+            t.elapsed().as_secs_f64()
+        };
+        println!(
+            "transport=engine agents=1 n={n} steps={steps} seconds={engine_secs:.3} cell_updates_per_s={:.3e}",
+            updates / engine_secs
+        );
+        let file = ScenarioFile::new(&s);
+        let window = 3u64;
+        let timed = |link: &mut dyn CoordinatorLink, agents: usize| {
+            let engine = Engine::new(&s).unwrap();
+            let t = Instant::now();
+            drive(
+                link,
+                DriveOptions {
+                    agents,
+                    first: 1,
+                    last: steps,
+                    window,
+                    collect: false,
+                    hang_after: Duration::from_secs(60),
+                },
+                None,
+                &mut |m| Ok(engine.prescribed(m)),
+                &mut |_, _| Ok(()),
+                &|| false,
+            )
+            .unwrap();
+            t.elapsed().as_secs_f64()
+        };
+        let line = |rep: usize, transport: &str, agents: usize, secs: f64| {
+            println!(
+                "rep={rep} transport={transport} agents={agents} n={n} steps={steps} seconds={secs:.3} us_per_step={:.1} cell_updates_per_s={:.3e}",
+                secs * 1e6 / steps as f64,
+                updates / secs
+            );
+        };
+        for rep in 0..3 {
+            for agents in [1, 2] {
+                let mut threads =
+                    ThreadsCoordinator::spawn(&s, agents, false, window as usize).unwrap();
+                let secs = timed(&mut threads, agents);
+                threads.join().unwrap();
+                line(rep, "threads", agents, secs);
+                let mut shm =
+                    ShmCoordinator::spawn(&options(&file, agents, window as usize, false)).unwrap();
+                let secs = timed(&mut shm, agents);
+                shm.shutdown(Duration::from_secs(5));
+                line(rep, "shm", agents, secs);
+            }
+        }
+    }
+}
+
+/// The coordinator side of `agents_exit_when_the_coordinator_is_killed`: run in a child copy of
+/// this test binary (only when `SWARM_ORPHAN_SCENARIO` is set), it spawns two agents, prints
+/// their pids and waits to be killed.
+#[test]
+#[ignore]
+fn orphan_test_coordinator() {
+    let Some(path) = std::env::var_os("SWARM_ORPHAN_SCENARIO") else {
+        return;
+    };
+    let opts = ShmOptions {
+        agent_exe: PathBuf::from(env!("CARGO_BIN_EXE_swarm-agent")),
+        scene_path: PathBuf::from(path),
+        agents: 2,
+        window: 2,
+        collect: false,
+        prefix: unique_prefix("orphan"),
+        steps_override: None,
+    };
+    let link = ShmCoordinator::spawn(&opts).unwrap();
+    let pids: Vec<String> = link.agent_pids().iter().map(u32::to_string).collect();
+    println!("agent-pids {}", pids.join(" "));
+    std::thread::sleep(Duration::from_secs(60));
+}
+
+/// Whether process `pid` has ended (gone, or a zombie awaiting its new parent).
+fn process_ended(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => true,
+        // The state follows the parenthesised command name.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| rest.trim_start().starts_with(['Z', 'X'])),
+    }
+}
+
+#[test]
+fn agents_exit_when_the_coordinator_is_killed() {
+    use std::io::BufRead;
+    let _w = Watchdog::new("orphans", Duration::from_secs(60));
+    let s = one_set(Law::FNI, (0, 0), Motion::Live);
+    let file = ScenarioFile::new(&s);
+    let mut coordinator = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "orphan_test_coordinator",
+            "--ignored",
+            "--nocapture",
+        ])
+        .env("SWARM_ORPHAN_SCENARIO", &file.path)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(coordinator.stdout.take().unwrap());
+    let mut pids = Vec::new();
+    let mut line = String::new();
+    while out.read_line(&mut line).unwrap() > 0 {
+        if let Some(rest) = line.trim().strip_prefix("agent-pids ") {
+            pids = rest.split(' ').map(|p| p.parse::<u32>().unwrap()).collect();
+            break;
+        }
+        line.clear();
+    }
+    // Kill the coordinator whatever happens below, so it never outlives the test.
+    let _ = coordinator.kill();
+    let _ = coordinator.wait();
+    assert_eq!(pids.len(), 2, "the coordinator reported its agents");
+    let killed = Instant::now();
+    while !pids.iter().all(|&p| process_ended(p)) {
+        assert!(
+            killed.elapsed() < Duration::from_secs(20),
+            "agents {pids:?} still running 20 s after their coordinator was killed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    eprintln!(
+        "agents exited {:?} after their coordinator was killed",
+        killed.elapsed()
+    );
+}

@@ -1,0 +1,203 @@
+//! `swarm render`: recorded configurations drawn like the paper's figures.
+//!
+//! One panel per step, side by side, all at the same scale (so translation shows): the lattice
+//! with its bonds (every cell joined to its right and upper neighbours), leader cells marked,
+//! fictitious cells in red when the log recorded them, optional axes in lattice units.
+
+use crate::verify::embedded_config;
+use anyhow::{Context, Result, bail};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+use swarm_recorder::LogReader;
+
+/// What to draw.
+#[derive(Debug, Clone)]
+pub struct RenderRequest {
+    /// The steps, one panel each.
+    pub steps: Vec<u64>,
+    /// Pixels per panel side.
+    pub panel: u32,
+    /// Draw axes with ticks.
+    pub axes: bool,
+}
+
+/// Parses `1,500,1000` (and `last`) against the log's last step.
+pub fn parse_steps(text: &str, last: u64) -> Result<Vec<u64>> {
+    let mut out = Vec::new();
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let m = if part == "last" {
+            last
+        } else {
+            part.parse::<u64>()
+                .with_context(|| format!("--steps: `{part}` is not a step number"))?
+        };
+        if m > last {
+            bail!("--steps: step {m} is not in the log (its last complete step is {last})");
+        }
+        out.push(m);
+    }
+    if out.is_empty() {
+        bail!("--steps needs at least one step");
+    }
+    Ok(out)
+}
+
+struct Panel {
+    step: u64,
+    conf: Vec<f64>,
+    ghosts: Vec<(i64, i64, f64, f64)>,
+}
+
+/// Renders the panels to `out` (`.png` or `.svg`).
+pub fn render(log: &Path, req: &RenderRequest, out: &Path) -> Result<()> {
+    let reader = LogReader::open(log).with_context(|| format!("opening {}", log.display()))?;
+    let config = embedded_config(&reader)?;
+    let n = config.scenario.size;
+    let mut panels = Vec::new();
+    for &m in &req.steps {
+        let conf = reader
+            .configuration(m)
+            .with_context(|| format!("{}: reading step {m}", log.display()))?;
+        let ghosts = if reader.header().record_ghosts {
+            reader.ghosts(m)?
+        } else {
+            Vec::new()
+        };
+        panels.push(Panel {
+            step: m,
+            conf,
+            ghosts,
+        });
+    }
+    // One square box around everything drawn, shared by every panel.
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in &panels {
+        let pts = p
+            .conf
+            .chunks_exact(2)
+            .map(|c| (c[0], c[1]))
+            .chain(p.ghosts.iter().map(|g| (g.2, g.3)));
+        for (x, y) in pts {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+    }
+    let side = (x1 - x0).max(y1 - y0).max(1.0) * 1.06;
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let range = (
+        (cx - side / 2.0)..(cx + side / 2.0),
+        (cy - side / 2.0)..(cy + side / 2.0),
+    );
+    let leaders: Vec<(usize, usize)> = config
+        .scenario
+        .leaders
+        .iter()
+        .flat_map(|l| l.cells.iter().map(|&(i, j)| (i as usize, j as usize)))
+        .collect();
+    let size = (req.panel * panels.len() as u32, req.panel + 30);
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let result = match ext.as_str() {
+        "png" => draw(
+            BitMapBackend::new(out, size).into_drawing_area(),
+            &panels,
+            n,
+            &leaders,
+            range,
+            req.axes,
+        ),
+        "svg" => draw(
+            SVGBackend::new(out, size).into_drawing_area(),
+            &panels,
+            n,
+            &leaders,
+            range,
+            req.axes,
+        ),
+        _ => bail!("{}: the output must end in .png or .svg", out.display()),
+    };
+    result.with_context(|| format!("drawing {}", out.display()))
+}
+
+type Range2 = (std::ops::Range<f64>, std::ops::Range<f64>);
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    panels: &[Panel],
+    n: usize,
+    leaders: &[(usize, usize)],
+    range: Range2,
+    axes: bool,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let areas = root.split_evenly((1, panels.len()));
+    for (area, p) in areas.iter().zip(panels) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("t = {}", p.step), ("sans-serif", 18))
+            .margin(8)
+            .x_label_area_size(if axes { 28 } else { 0 })
+            .y_label_area_size(if axes { 36 } else { 0 })
+            .build_cartesian_2d(range.0.clone(), range.1.clone())
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        if axes {
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_labels(5)
+                .y_labels(5)
+                .draw()
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        let at = |i: usize, j: usize| (p.conf[2 * (j * n + i)], p.conf[2 * (j * n + i) + 1]);
+        let bond = BLACK.mix(0.8).stroke_width(1);
+        for j in 0..n {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    (0..n).map(|i| at(i, j)).collect::<Vec<_>>(),
+                    bond,
+                )))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        for i in 0..n {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    (0..n).map(|j| at(i, j)).collect::<Vec<_>>(),
+                    bond,
+                )))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        let dot = if n <= 64 { 2 } else { 1 };
+        if !p.ghosts.is_empty() {
+            chart
+                .draw_series(
+                    p.ghosts
+                        .iter()
+                        .map(|g| Circle::new((g.2, g.3), dot, RED.filled())),
+                )
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        chart
+            .draw_series(
+                leaders
+                    .iter()
+                    .map(|&(i, j)| Circle::new(at(i, j), dot + 3, BLUE.filled())),
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
