@@ -229,6 +229,11 @@ impl Engine {
         &self.histories[set].rings
     }
 
+    /// The motion of set `set`.
+    pub fn motion(&self, set: usize) -> &Motion {
+        &self.histories[set].motion
+    }
+
     /// Each set's displacement at the current step.
     pub fn leader_displacements(&self) -> Vec<[f64; 2]> {
         self.histories.iter().map(|h| h.d).collect()
@@ -261,7 +266,6 @@ impl Engine {
             "one displacement per leader set"
         );
         self.step += 1;
-        let step = self.step;
         for (set, h) in self.histories.iter_mut().enumerate() {
             h.d = ds[set];
             let sweep = ReferenceSweep {

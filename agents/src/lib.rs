@@ -29,6 +29,7 @@ pub mod fast;
 pub mod kernel;
 pub mod lattice;
 pub mod law;
+pub mod live;
 pub mod motion;
 pub mod shm;
 pub mod threads;

@@ -236,6 +236,9 @@ pub struct StepReport {
     pub compute_ns: Vec<u64>,
     /// Per agent, halo wait time this step, nanoseconds.
     pub wait_ns: Vec<u64>,
+    /// From the step's command leaving the coordinator to its completion (every agent done,
+    /// blocks collected), nanoseconds of the coordinator's clock.
+    pub latency_ns: u64,
 }
 
 /// Where [`drive`] hands each completed step, with the assembled blocks when collecting.
@@ -282,6 +285,7 @@ pub fn drive(
     let mut assembler = assembler;
     let mut pending: std::collections::VecDeque<StepReport> = Default::default();
     let mut counts: std::collections::VecDeque<usize> = Default::default();
+    let mut issued_at: std::collections::VecDeque<Instant> = Default::default();
     let mut issued = opts.first - 1;
     let mut completed = opts.first - 1;
     let mut last_progress = Instant::now();
@@ -299,7 +303,9 @@ pub fn drive(
                     ds,
                     compute_ns: vec![0; k],
                     wait_ns: vec![0; k],
+                    latency_ns: 0,
                 });
+                issued_at.push_back(Instant::now());
                 counts.push_back(0);
                 issued = m;
             }
@@ -333,7 +339,8 @@ pub fn drive(
             }
             while counts.front() == Some(&k) {
                 counts.pop_front();
-                let report = pending.pop_front().expect("a report per count");
+                let mut report = pending.pop_front().expect("a report per count");
+                let sent = issued_at.pop_front().expect("a time per report");
                 let m = report.step;
                 let assembled = match assembler.as_deref_mut() {
                     Some(asm) if opts.collect => {
@@ -356,6 +363,7 @@ pub fn drive(
                     }
                     _ => None,
                 };
+                report.latency_ns = sent.elapsed().as_nanos() as u64;
                 sink(&report, assembled)
                     .map_err(|message| DriveError::Sink { step: m, message })?;
                 completed = m;

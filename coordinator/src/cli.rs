@@ -25,6 +25,16 @@ pub enum CompressionArg {
     Zstd,
 }
 
+impl From<CompressionArg> for swarm_recorder::Compression {
+    fn from(c: CompressionArg) -> Self {
+        match c {
+            CompressionArg::None => swarm_recorder::Compression::None,
+            CompressionArg::Lz4 => swarm_recorder::Compression::Lz4,
+            CompressionArg::Zstd => swarm_recorder::Compression::Zstd,
+        }
+    }
+}
+
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -53,6 +63,15 @@ pub enum Command {
         /// Chunk compression of the log.
         #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
         compression: CompressionArg,
+        /// Compression level (0 = the library's default; zstd 1..=22, lz4 0..=16).
+        #[arg(long, default_value_t = 0)]
+        compression_level: u32,
+        /// The iceoryx2 service live leader sets (`motion = { kind = "live" }`) listen on.
+        #[arg(long, default_value = swarm_agents::live::DEFAULT_SERVICE)]
+        live_service: String,
+        /// Seconds to wait for a live displacement before the run stops (log kept).
+        #[arg(long, default_value_t = 10.0)]
+        live_timeout: f64,
     },
     /// Print one recorded configuration as CSV (`i,j,x,y`, rows by j then i) on stdout.
     Export {
@@ -69,6 +88,47 @@ pub enum Command {
     Info {
         /// The log.
         log: PathBuf,
+    },
+    /// Continue a stopped or crashed run from its last complete step, bit-identical to an
+    /// uninterrupted run: copies every recorded step into a new log and computes the rest.
+    Resume {
+        /// The log to continue (finished or truncated).
+        log: PathBuf,
+        /// Continue up to this step [default: the steps the run was planned for].
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Where to write the completed log [default: <stem>.resumed.mcap next to the input].
+        #[arg(long, short)]
+        out: Option<PathBuf>,
+        /// Chunk compression of the new log.
+        #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
+        compression: CompressionArg,
+    },
+    /// Republish a log's configurations on iceoryx2 shared memory, as if the run were live.
+    Replay {
+        /// The log.
+        log: PathBuf,
+        /// Steps per second [default: the log's own pace, 1e9 / step_ns].
+        #[arg(long, conflicts_with = "max")]
+        rate: Option<f64>,
+        /// As fast as the subscribers take them (lossless: waits for the slowest).
+        #[arg(long)]
+        max: bool,
+        /// First step to publish [default: the first recorded].
+        #[arg(long, value_name = "A")]
+        from: Option<u64>,
+        /// Last step to publish [default: the last recorded].
+        #[arg(long, value_name = "B")]
+        to: Option<u64>,
+        /// Start again from the first step after the last, until stopped (SIGINT, SIGTERM).
+        #[arg(long = "loop")]
+        looped: bool,
+        /// The service name [default: swarm/replay/<file stem>].
+        #[arg(long)]
+        service: Option<String>,
+        /// Wait until this many subscribers are connected before publishing the first step.
+        #[arg(long, default_value_t = 0, value_name = "N")]
+        wait_subscribers: usize,
     },
     /// Re-simulate the log's embedded scene and compare every step bit for bit.
     Verify {
@@ -91,5 +151,24 @@ pub enum Command {
         /// Pixels per panel side.
         #[arg(long, default_value_t = 420)]
         panel: u32,
+        /// Draw the virtual configurations V0..VR recorded during this step instead (the log
+        /// must have recorded them: `[record] virtual = true`); `--steps` is then ignored.
+        #[arg(long = "virtual", value_name = "STEP")]
+        virtual_step: Option<u64>,
+    },
+    /// Measure every recorded step: corner angles, translation and rotation, strain, shape
+    /// residual, boundary convexity, folds (defined in the README, "Measurements").
+    Analyze {
+        /// The log.
+        log: PathBuf,
+        /// Print one JSON document instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Also draw the measurements over time to this picture (`.png` or `.svg`).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Keep every K-th step in the output (and the last); the summary covers every step.
+        #[arg(long, default_value_t = 1, value_name = "K")]
+        every: u64,
     },
 }

@@ -5,12 +5,17 @@
 //! - [`run`] plans the agents and drives a run, recording every configuration;
 //! - [`inspect`] reads logs back (`swarm export`, `swarm info`);
 //! - [`verify`] re-simulates a log and compares it bit for bit; [`render`] draws it;
+//! - [`resume`] continues a stopped or crashed run; [`replay`] republishes a log on iceoryx2;
+//! - [`analyze`] measures every recorded step (angles, translation, strain, convexity, folds);
 //! - [`cli`] is the command line, [`run_cli`] what `main` calls.
 #![warn(missing_docs)]
 
+pub mod analyze;
 pub mod cli;
 pub mod inspect;
 pub mod render;
+pub mod replay;
+pub mod resume;
 pub mod run;
 pub mod scene;
 mod shm_run;
@@ -44,7 +49,15 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
             transport,
             window,
             compression,
+            compression_level,
+            live_service,
+            live_timeout,
         } => {
+            if !(live_timeout.is_finite() && live_timeout > 0.0) {
+                anyhow::bail!(
+                    "--live-timeout must be a positive number of seconds, not {live_timeout}"
+                );
+            }
             let agents = match agents.as_str() {
                 "auto" => None,
                 n => Some(n.parse::<usize>().map_err(|_| {
@@ -65,6 +78,9 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
                     CompressionArg::Zstd => swarm_recorder::Compression::Zstd,
                 },
                 progress: std::io::stderr().is_terminal(),
+                compression_level,
+                live_service,
+                live_timeout: std::time::Duration::from_secs_f64(live_timeout),
             };
             let o = run::run(&req)?;
             print_summary(stdout, &o)?;
@@ -81,6 +97,62 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
         }
         Command::Info { log } => {
             Ok(inspect::info(&log, stdout)?.map_or(Outcome::Ok, Outcome::Partial))
+        }
+        Command::Resume {
+            log,
+            steps,
+            out,
+            compression,
+        } => {
+            let req = resume::ResumeRequest {
+                log,
+                steps,
+                out,
+                compression: compression.into(),
+                progress: std::io::stderr().is_terminal(),
+            };
+            let r = resume::resume(&req)?;
+            resume::print_summary(stdout, &r)?;
+            Ok(match r {
+                resume::Resumed::Written(o) => o.run.stopped.map_or(Outcome::Ok, Outcome::Partial),
+                resume::Resumed::AlreadyComplete { .. } => Outcome::Ok,
+            })
+        }
+        Command::Replay {
+            log,
+            rate,
+            max,
+            from,
+            to,
+            looped,
+            service,
+            wait_subscribers,
+        } => {
+            let req = replay::ReplayRequest {
+                log,
+                rate,
+                max,
+                from,
+                to,
+                looped,
+                service,
+                wait_subscribers,
+            };
+            let o = replay::replay(&req, stdout)?;
+            replay::print_summary(stdout, &o)?;
+            Ok(if o.interrupted && !looped {
+                Outcome::Partial(format!(
+                    "replay stopped by a signal after {} samples",
+                    o.published
+                ))
+            } else if o.truncated {
+                Outcome::Partial(format!(
+                    "{}: the log is truncated; its complete steps were replayed",
+                    req.log.display()
+                ))
+            } else {
+                Outcome::Ok
+            })
         }
         Command::Verify { log } => match verify::verify(&log)? {
             verify::Verdict::Verified { steps, truncated } => {
@@ -116,18 +188,51 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
             out,
             axes,
             panel,
+            virtual_step,
         } => {
             let last = swarm_recorder::LogReader::open(&log)
                 .with_context(|| format!("opening {}", log.display()))?
                 .last_step()?;
             let req = render::RenderRequest {
-                steps: render::parse_steps(&steps, last)?,
+                steps: match virtual_step {
+                    Some(_) => Vec::new(),
+                    None => render::parse_steps(&steps, last)?,
+                },
                 panel,
                 axes,
             };
-            render::render(&log, &req, &out)?;
+            match virtual_step {
+                Some(m) => render::render_virtual(&log, m, &req, &out)?,
+                None => render::render(&log, &req, &out)?,
+            }
             writeln!(stdout, "wrote {}", out.display())?;
             Ok(Outcome::Ok)
+        }
+        Command::Analyze {
+            log,
+            json,
+            plot,
+            every,
+        } => {
+            let a = analyze::analyze_log(&log, every)?;
+            if json {
+                analyze::write_json(&a, stdout)?;
+            } else {
+                analyze::write_table(&a, stdout)?;
+            }
+            if let Some(path) = &plot {
+                analyze::plot(&a, path)?;
+                eprintln!("wrote {}", path.display());
+            }
+            Ok(if a.truncated {
+                Outcome::Partial(format!(
+                    "{}: the log is truncated; its {} complete steps analysed",
+                    log.display(),
+                    a.summary.steps
+                ))
+            } else {
+                Outcome::Ok
+            })
         }
     }
 }
@@ -156,6 +261,20 @@ fn print_summary(out: &mut dyn std::io::Write, o: &run::RunOutcome) -> Result<()
         ms(o.wait_ns),
         o.write.as_secs_f64() * 1e3
     )?;
+    let us = |ns: Option<u64>| ns.map_or("-".to_string(), |v| format!("{:.1}", v as f64 / 1e3));
+    for (what, v) in [
+        ("step latency", &o.latencies_ns),
+        ("step interval", &o.intervals_ns),
+    ] {
+        writeln!(
+            out,
+            "{what:<13} p50 {} us, p90 {} us, p99 {} us, max {} us",
+            us(run::quantile(v, 0.5)),
+            us(run::quantile(v, 0.9)),
+            us(run::quantile(v, 0.99)),
+            us(run::quantile(v, 1.0))
+        )?;
+    }
     match &o.out {
         Some(p) => writeln!(out, "log:        {} ({} bytes)", p.display(), o.log_bytes)?,
         None => writeln!(out, "log:        none (--no-record)")?,

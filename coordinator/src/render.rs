@@ -3,13 +3,16 @@
 //! One panel per step, side by side, all at the same scale (so translation shows): the lattice
 //! with its bonds (every cell joined to its right and upper neighbours), leader cells marked,
 //! fictitious cells in red when the log recorded them, optional axes in lattice units.
+//! [`render_virtual`] draws the virtual configurations `V0..VR` of one step instead, like the
+//! paper's figure 2: the cells already where they will be at the end of the step in red.
 
 use crate::verify::embedded_config;
 use anyhow::{Context, Result, bail};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use std::ops::ControlFlow;
 use std::path::Path;
-use swarm_recorder::LogReader;
+use swarm_recorder::{LogMessage, LogReader, RecordError, TOPIC_VIRTUAL};
 
 /// What to draw.
 #[derive(Debug, Clone)]
@@ -44,16 +47,17 @@ pub fn parse_steps(text: &str, last: u64) -> Result<Vec<u64>> {
 }
 
 struct Panel {
-    step: u64,
+    caption: String,
     conf: Vec<f64>,
     ghosts: Vec<(i64, i64, f64, f64)>,
+    /// Cells drawn in red (virtual configurations: those already in place).
+    highlight: Vec<(usize, usize)>,
 }
 
 /// Renders the panels to `out` (`.png` or `.svg`).
 pub fn render(log: &Path, req: &RenderRequest, out: &Path) -> Result<()> {
     let reader = LogReader::open(log).with_context(|| format!("opening {}", log.display()))?;
     let config = embedded_config(&reader)?;
-    let n = config.scenario.size;
     let mut panels = Vec::new();
     for &m in &req.steps {
         let conf = reader
@@ -65,11 +69,88 @@ pub fn render(log: &Path, req: &RenderRequest, out: &Path) -> Result<()> {
             Vec::new()
         };
         panels.push(Panel {
-            step: m,
+            caption: format!("t = {m}"),
             conf,
             ghosts,
+            highlight: Vec::new(),
         });
     }
+    draw_panels(&config, &panels, req, out)
+}
+
+/// Renders the virtual configurations `V0..VR` recorded during `step` (the log must have
+/// recorded them, `[record] virtual = true`), one panel each, every leader set's in turn; the
+/// cells of rings `0..=r` (already at their place in `C(step)` of that set's history) in red.
+pub fn render_virtual(log: &Path, step: u64, req: &RenderRequest, out: &Path) -> Result<()> {
+    let reader = LogReader::open(log).with_context(|| format!("opening {}", log.display()))?;
+    if !reader.header().record_virtual {
+        bail!(
+            "{}: the log has no virtual configurations (record them with `[record] virtual = true`)",
+            log.display()
+        );
+    }
+    let config = embedded_config(&reader)?;
+    let n = config.scenario.size;
+    let mut views = Vec::new();
+    reader
+        .for_each_message(&[TOPIC_VIRTUAL], step..=step, |message| {
+            if let LogMessage::Virtual {
+                set,
+                ring,
+                positions,
+                ..
+            } = message
+            {
+                views.push((set as usize, ring as usize, positions.to_vec()));
+            }
+            Ok::<_, RecordError>(ControlFlow::Continue(()))
+        })
+        .with_context(|| format!("{}: reading the virtual configurations", log.display()))?;
+    if views.is_empty() {
+        bail!(
+            "{}: no virtual configuration recorded for step {step}",
+            log.display()
+        );
+    }
+    views.sort_by_key(|v| (v.0, v.1));
+    let sets = config.scenario.leaders.len();
+    let panels = views
+        .into_iter()
+        .map(|(set, ring, conf)| {
+            let leaders = &config.scenario.leaders[set].cells;
+            let ring_of = |i: usize, j: usize| {
+                leaders
+                    .iter()
+                    .map(|&(a, b)| (a as usize).abs_diff(i).max((b as usize).abs_diff(j)))
+                    .min()
+                    .unwrap_or(0)
+            };
+            let highlight = (0..n * n)
+                .map(|k| (k % n, k / n))
+                .filter(|&(i, j)| ring_of(i, j) <= ring)
+                .collect();
+            Panel {
+                caption: if sets > 1 {
+                    format!("t = {step}, set {set}: V{ring}")
+                } else {
+                    format!("t = {step}: V{ring}")
+                },
+                conf,
+                ghosts: Vec::new(),
+                highlight,
+            }
+        })
+        .collect::<Vec<_>>();
+    draw_panels(&config, &panels, req, out)
+}
+
+fn draw_panels(
+    config: &crate::scene::RunConfig,
+    panels: &[Panel],
+    req: &RenderRequest,
+    out: &Path,
+) -> Result<()> {
+    let n = config.scenario.size;
     // One square box around everything drawn, shared by every panel.
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
@@ -77,7 +158,7 @@ pub fn render(log: &Path, req: &RenderRequest, out: &Path) -> Result<()> {
         f64::INFINITY,
         f64::NEG_INFINITY,
     );
-    for p in &panels {
+    for p in panels {
         let pts = p
             .conf
             .chunks_exact(2)
@@ -111,7 +192,7 @@ pub fn render(log: &Path, req: &RenderRequest, out: &Path) -> Result<()> {
     let result = match ext.as_str() {
         "png" => draw(
             BitMapBackend::new(out, size).into_drawing_area(),
-            &panels,
+            panels,
             n,
             &leaders,
             range,
@@ -119,7 +200,7 @@ pub fn render(log: &Path, req: &RenderRequest, out: &Path) -> Result<()> {
         ),
         "svg" => draw(
             SVGBackend::new(out, size).into_drawing_area(),
-            &panels,
+            panels,
             n,
             &leaders,
             range,
@@ -147,7 +228,7 @@ where
     let areas = root.split_evenly((1, panels.len()));
     for (area, p) in areas.iter().zip(panels) {
         let mut chart = ChartBuilder::on(area)
-            .caption(format!("t = {}", p.step), ("sans-serif", 18))
+            .caption(&p.caption, ("sans-serif", 18))
             .margin(8)
             .x_label_area_size(if axes { 28 } else { 0 })
             .y_label_area_size(if axes { 36 } else { 0 })
@@ -187,6 +268,15 @@ where
                     p.ghosts
                         .iter()
                         .map(|g| Circle::new((g.2, g.3), dot, RED.filled())),
+                )
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        if !p.highlight.is_empty() {
+            chart
+                .draw_series(
+                    p.highlight
+                        .iter()
+                        .map(|&(i, j)| Circle::new(at(i, j), dot + 2, RED.filled())),
                 )
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
         }

@@ -47,8 +47,14 @@ pub struct RunRequest {
     pub window: u64,
     /// Chunk compression of the log.
     pub compression: Compression,
+    /// Compression level (0 = the library's default).
+    pub compression_level: u32,
     /// Show a progress bar on stderr (when it is a terminal).
     pub progress: bool,
+    /// The live service for `motion = { kind = "live" }` leader sets.
+    pub live_service: String,
+    /// How long to wait for a live displacement before the run stops.
+    pub live_timeout: Duration,
 }
 
 /// What a run did.
@@ -80,6 +86,21 @@ pub struct RunOutcome {
     pub log_bytes: u64,
     /// Why the run stopped before its last step, if it did; the log is finished regardless.
     pub stopped: Option<String>,
+    /// Per step, from its command to its completion (agents done, blocks collected), ns.
+    pub latencies_ns: Vec<u64>,
+    /// Per step, from the previous step's completion (recording included) to its own, ns.
+    pub intervals_ns: Vec<u64>,
+}
+
+/// The `q`-quantile (0..=1, nearest rank) of `values`, `None` when empty.
+pub fn quantile(values: &[u64], q: f64) -> Option<u64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut v = values.to_vec();
+    v.sort_unstable();
+    let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
+    Some(v[rank - 1])
 }
 
 impl RunOutcome {
@@ -167,7 +188,17 @@ impl Recording {
             compression,
             ..WriterOptions::default()
         };
-        let mut writer = LogWriter::create(path, header, &opts)
+        Recording::create_with(path, header, &opts, initial)
+    }
+
+    /// [`Recording::create`] with every writer option (compression level, chunking).
+    pub fn create_with(
+        path: &Path,
+        header: &LogHeader,
+        opts: &WriterOptions,
+        initial: &Engine,
+    ) -> Result<Recording> {
+        let mut writer = LogWriter::create(path, header, opts)
             .with_context(|| format!("creating the log {}", path.display()))?;
         writer.write_configuration(0, &initial.positions())?;
         writer.write_step_info(&StepInfo {
@@ -185,6 +216,15 @@ impl Recording {
             writer,
             write_time: Duration::ZERO,
         })
+    }
+
+    /// Continues a log whose writer already holds steps up to the last one ended (`swarm
+    /// resume` copies the recorded steps first); [`Recording::step`] writes the next ones.
+    pub fn from_writer(writer: LogWriter) -> Recording {
+        Recording {
+            writer,
+            write_time: Duration::ZERO,
+        }
     }
 
     /// Records one completed step. `state` is asked for only when a checkpoint is due (the
@@ -248,7 +288,7 @@ pub fn stop_flag() -> Result<Arc<AtomicBool>> {
     Ok(flag)
 }
 
-fn progress_bar(enabled: bool, steps: u64) -> indicatif::ProgressBar {
+pub(crate) fn progress_bar(enabled: bool, steps: u64) -> indicatif::ProgressBar {
     if !enabled || steps < 2 {
         return indicatif::ProgressBar::hidden();
     }
@@ -301,10 +341,12 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             req.scene.display()
         );
     }
-    if scenario.leaders.iter().any(|l| l.motion.is_live()) && transport != TransportKind::Shm {
+    if scenario.leaders.len() > swarm_agents::wire::MAX_SETS {
         bail!(
-            "{}: a live motion takes its displacements over shared memory; run with --transport shm",
-            req.scene.display()
+            "{}: at most {} leader sets (the scene has {})",
+            req.scene.display(),
+            swarm_agents::wire::MAX_SETS,
+            scenario.leaders.len()
         );
     }
     let out = req
@@ -312,14 +354,19 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         .then(|| req.out.clone().unwrap_or_else(|| default_out(&req.scene)));
     let engine = Engine::new(scenario).context("building the engine")?;
     let mut recording = match &out {
-        Some(path) => Some(Recording::create(
+        Some(path) => Some(Recording::create_with(
             path,
             &log_header(&config, steps),
-            req.compression,
+            &WriterOptions {
+                compression: req.compression,
+                compression_level: req.compression_level,
+                ..WriterOptions::default()
+            },
             &engine,
         )?),
         None => None,
     };
+    let mut source = Source::new(&engine, &req.live_service, req.live_timeout)?;
     let stop = stop_flag()?;
     let bar = progress_bar(req.progress, steps);
     let mut outcome = RunOutcome {
@@ -344,12 +391,15 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         out: out.clone(),
         log_bytes: 0,
         stopped: None,
+        latencies_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
+        intervals_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
     };
     let started = Instant::now();
     match transport {
         TransportKind::Inline => run_inline(
             engine,
             steps,
+            &mut source,
             recording.as_mut(),
             &config,
             &stop,
@@ -358,11 +408,11 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         )?,
         _ => run_agents(
             &config,
-            &req.scene,
             agents,
             transport,
             req.window,
             steps,
+            &mut source,
             recording.as_mut(),
             &stop,
             &bar,
@@ -379,9 +429,67 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
     Ok(outcome)
 }
 
+/// Where each step's leader displacements come from: the motions, and for live sets the live
+/// service.
+pub struct Source {
+    prescribed: Engine,
+    live_sets: Vec<u32>,
+    live: Option<swarm_agents::live::LiveSource>,
+    timeout: Duration,
+}
+
+impl std::fmt::Debug for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Source")
+            .field("live_sets", &self.live_sets)
+            .finish()
+    }
+}
+
+impl Source {
+    /// A source for `engine`'s sets; subscribes to `live_service` if any set is live.
+    pub fn new(engine: &Engine, live_service: &str, timeout: Duration) -> Result<Source> {
+        let live_sets: Vec<u32> = (0..engine.sets())
+            .filter(|&a| engine.motion(a).is_live())
+            .map(|a| a as u32)
+            .collect();
+        let live = if live_sets.is_empty() {
+            None
+        } else {
+            let src = swarm_agents::live::LiveSource::open(live_service)
+                .context("opening the live service")?;
+            eprintln!(
+                "swarm: leader set(s) {live_sets:?} take their displacements from the live service {live_service}"
+            );
+            Some(src)
+        };
+        Ok(Source {
+            prescribed: engine.clone(),
+            live_sets,
+            live,
+            timeout,
+        })
+    }
+
+    /// Every set's displacement for step `m`.
+    pub fn displacements(&mut self, m: u64) -> Result<Vec<[f64; 2]>, String> {
+        let mut ds = self.prescribed.prescribed(m);
+        if let Some(live) = &mut self.live {
+            for &a in &self.live_sets {
+                ds[a as usize] = live
+                    .displacement(m, a, self.timeout)
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        Ok(ds)
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
 fn run_inline(
     mut engine: Engine,
     steps: u64,
+    source: &mut Source,
     mut recording: Option<&mut Recording>,
     config: &RunConfig,
     stop: &AtomicBool,
@@ -391,12 +499,19 @@ fn run_inline(
     let mut positions = Vec::new();
     let mut virtual_buf = Vec::new();
     let mut failure: Option<anyhow::Error> = None;
+    let mut last_done = Instant::now();
     for m in 1..=steps {
         if stop.load(Ordering::Relaxed) {
             outcome.stopped = Some(format!("stopped by a signal after step {}", m - 1));
             break;
         }
-        let ds = engine.prescribed(m);
+        let ds = match source.displacements(m) {
+            Ok(ds) => ds,
+            Err(why) => {
+                outcome.stopped = Some(format!("leader displacements for step {m}: {why}"));
+                break;
+            }
+        };
         let t = Instant::now();
         match recording.as_deref_mut() {
             Some(rec) if config.record.virtual_configs => {
@@ -423,6 +538,7 @@ fn run_inline(
                 ds,
                 compute_ns: vec![t.elapsed().as_nanos() as u64],
                 wait_ns: vec![0],
+                latency_ns: t.elapsed().as_nanos() as u64,
             };
             let ghosts = config.record.ghosts.then(|| engine.ghost_positions());
             rec.step(m == steps, &report, &positions, ghosts, &mut || {
@@ -431,6 +547,11 @@ fn run_inline(
             .with_context(|| format!("recording step {m}"))?;
         }
         outcome.steps_done = m;
+        outcome.latencies_ns.push(t.elapsed().as_nanos() as u64);
+        outcome
+            .intervals_ns
+            .push(last_done.elapsed().as_nanos() as u64);
+        last_done = Instant::now();
         bar.set_position(m);
     }
     Ok(())
@@ -439,11 +560,11 @@ fn run_inline(
 #[allow(clippy::too_many_arguments)]
 fn run_agents(
     config: &RunConfig,
-    scene_path: &Path,
     agents: usize,
     transport: TransportKind,
     window: u64,
     steps: u64,
+    source: &mut Source,
     mut recording: Option<&mut Recording>,
     stop: &Arc<AtomicBool>,
     bar: &indicatif::ProgressBar,
@@ -451,7 +572,6 @@ fn run_agents(
 ) -> Result<()> {
     let scenario = &config.scenario;
     let collect = recording.is_some();
-    let reference = Engine::new(scenario)?;
     let mut assembler = Assembler::new(scenario, agents)?;
     let opts = DriveOptions {
         agents,
@@ -461,13 +581,19 @@ fn run_agents(
         collect,
         hang_after: Duration::from_secs(30),
     };
-    let mut source = |m: u64| Ok(reference.prescribed(m));
+    let mut source = |m: u64| source.displacements(m);
     let ghosts_wanted = config.record.ghosts;
+    let mut last_done = Instant::now();
     let mut positions = Vec::new();
     let mut sink = |report: &StepReport, asm: Option<&Assembler>| -> Result<(), String> {
         outcome.compute_ns += report.compute_ns.iter().sum::<u64>();
         outcome.wait_ns += report.wait_ns.iter().sum::<u64>();
         outcome.steps_done = report.step;
+        outcome.latencies_ns.push(report.latency_ns);
+        outcome
+            .intervals_ns
+            .push(last_done.elapsed().as_nanos() as u64);
+        last_done = Instant::now();
         bar.set_position(report.step);
         if let (Some(rec), Some(asm)) = (recording.as_deref_mut(), asm) {
             asm.positions_into(&report.ds, &mut positions);
@@ -499,23 +625,23 @@ fn run_agents(
             let _ = link.join();
             r
         }
-        _ => {
-            let _ = scene_path;
-            crate::shm_run::drive_shm(
-                config,
-                agents,
-                opts,
-                &mut assembler,
-                &mut source,
-                &mut sink,
-                &stop_fn,
-            )?
-        }
+        _ => crate::shm_run::drive_shm(
+            config,
+            agents,
+            opts,
+            &mut assembler,
+            &mut source,
+            &mut sink,
+            &stop_fn,
+        )?,
     };
     match result {
         Ok(_) => {}
         Err(DriveError::Interrupted { completed }) => {
             outcome.stopped = Some(format!("stopped by a signal after step {completed}"));
+        }
+        Err(DriveError::Source { step, message }) => {
+            outcome.stopped = Some(format!("leader displacements for step {step}: {message}"));
         }
         Err(DriveError::AgentDied { agent, step, why }) => {
             outcome.stopped = Some(format!(

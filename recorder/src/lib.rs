@@ -107,7 +107,7 @@ mod writer;
 pub use codec::{STATE_ENCODING, StepInfo, write_configuration_csv};
 pub use error::RecordError;
 pub use header::{FORMAT, HEADER_METADATA, LogHeader, SCENE_ATTACHMENT, SCENE_MEDIA_TYPE};
-pub use reader::{ChannelInfo, LogInfo, LogReader};
+pub use reader::{ChannelInfo, LogInfo, LogMessage, LogReader};
 pub use writer::{Compression, LogSummary, LogWriter, WriterOptions};
 
 /// Topic of the configurations `C(m)`.

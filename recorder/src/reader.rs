@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::ops::{ControlFlow, RangeInclusive};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Record};
@@ -19,6 +20,7 @@ use crate::header::{HEADER_METADATA, LogHeader, SCENE_ATTACHMENT};
 use crate::writer::ChannelTally;
 use crate::{
     RecordError, SUMMARY_METADATA, TOPIC_CONFIGURATION, TOPIC_GHOSTS, TOPIC_STATE, TOPIC_STEP,
+    TOPIC_VIRTUAL,
 };
 
 /// Largest record (or decompressed chunk) the reader accepts, in bytes: a corrupt length field
@@ -68,6 +70,53 @@ pub struct LogInfo {
     pub last_complete_step: Option<u64>,
     /// Step of the latest state checkpoint, if any.
     pub last_state_step: Option<u64>,
+}
+
+/// One decoded message of a log, as [`LogReader::for_each_message`] delivers it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LogMessage<'a> {
+    /// `C(step)` (interleaved `x, y`, row-major by `j`).
+    Configuration {
+        /// The step.
+        step: u64,
+        /// The positions, lattice units.
+        positions: &'a [f64],
+    },
+    /// The `/swarm/step` record.
+    Step(StepInfo),
+    /// The ghosts of a step as `(i, j, x, y)`, in the order written.
+    Ghosts {
+        /// The step.
+        step: u64,
+        /// The fictitious cells.
+        ghosts: Vec<(i64, i64, f64, f64)>,
+    },
+    /// The virtual configuration `V_ring` of leader set `set` during `step`.
+    Virtual {
+        /// The step.
+        step: u64,
+        /// The leader set.
+        set: u32,
+        /// The ring.
+        ring: u32,
+        /// The positions, laid out like a configuration.
+        positions: &'a [f64],
+    },
+    /// A state checkpoint.
+    State(EngineState),
+}
+
+impl LogMessage<'_> {
+    /// The step the message belongs to.
+    pub fn step(&self) -> u64 {
+        match self {
+            LogMessage::Configuration { step, .. }
+            | LogMessage::Ghosts { step, .. }
+            | LogMessage::Virtual { step, .. } => *step,
+            LogMessage::Step(info) => info.step,
+            LogMessage::State(state) => state.step,
+        }
+    }
 }
 
 /// Reads a swarm log written by [`crate::LogWriter`], complete or truncated.
@@ -285,18 +334,7 @@ impl LogReader {
             if header.log_time != t {
                 return Ok(Flow::Continue);
             }
-            let ghosts = codec::decode_ghosts(data).map_err(|r| self.bad(TOPIC_GHOSTS, step, r))?;
-            if ghosts.len() != self.header.ghost_cells() {
-                return Err(self.bad(
-                    TOPIC_GHOSTS,
-                    step,
-                    format!(
-                        "{} ghosts, the header implies {}",
-                        ghosts.len(),
-                        self.header.ghost_cells()
-                    ),
-                ));
-            }
+            let ghosts = self.decode_ghosts(step, data)?;
             found = Some(ghosts);
             Ok(Flow::Stop)
         })?;
@@ -336,7 +374,118 @@ impl LogReader {
             return Ok(None);
         };
         let step = header.log_time / self.header.step_ns;
-        let state = codec::decode_state(&data).map_err(|r| self.bad(TOPIC_STATE, step, r))?;
+        self.decode_state(step, &data).map(Some)
+    }
+
+    /// Calls `f` for every message of `topics` (any of [`crate::TOPIC_CONFIGURATION`],
+    /// [`crate::TOPIC_STEP`], [`crate::TOPIC_GHOSTS`], [`crate::TOPIC_VIRTUAL`],
+    /// [`crate::TOPIC_STATE`]; other names deliver nothing) of the steps in `steps`, decoded
+    /// and checked like the single-step reads, in one pass over the file: in step order, the
+    /// messages of a step together (their order within a step is not specified). A truncated
+    /// file delivers everything in its complete chunks and no error. `f` returns
+    /// [`ControlFlow::Break`] to stop early; its error stops the pass and is returned.
+    pub fn for_each_message<E: From<RecordError>>(
+        &self,
+        topics: &[&str],
+        steps: RangeInclusive<u64>,
+        mut f: impl FnMut(LogMessage<'_>) -> Result<ControlFlow<()>, E>,
+    ) -> Result<(), E> {
+        let step_ns = self.header.step_ns;
+        let first = steps.start().saturating_mul(step_ns);
+        // Virtual configurations of the last step are logged up to `step_ns - 1` after it.
+        let last = steps
+            .end()
+            .checked_add(1)
+            .and_then(|s| s.checked_mul(step_ns))
+            .map_or(u64::MAX, |t| t - 1);
+        if steps.is_empty() {
+            return Ok(());
+        }
+        let mut positions = Vec::new();
+        let mut failure = None;
+        self.messages_of(topics, first, last, |k, header, data| {
+            let step = header.log_time / step_ns;
+            let message = match topics[k] {
+                TOPIC_CONFIGURATION => {
+                    self.decode_configuration(step, data, &mut positions)?;
+                    LogMessage::Configuration {
+                        step,
+                        positions: &positions,
+                    }
+                }
+                TOPIC_STEP => {
+                    let info: StepInfo = serde_json::from_slice(data)
+                        .map_err(|e| self.bad(TOPIC_STEP, step, format!("JSON: {e}")))?;
+                    if info.step != step {
+                        return Err(self.bad(
+                            TOPIC_STEP,
+                            step,
+                            format!("the record says step {}", info.step),
+                        ));
+                    }
+                    LogMessage::Step(info)
+                }
+                TOPIC_GHOSTS => LogMessage::Ghosts {
+                    step,
+                    ghosts: self.decode_ghosts(step, data)?,
+                },
+                TOPIC_VIRTUAL => {
+                    let ring = header.log_time - step * step_ns;
+                    let frame = codec::decode_positions(data, &mut positions)
+                        .map_err(|r| self.bad(TOPIC_VIRTUAL, step, r))?;
+                    let set = frame
+                        .strip_prefix("set")
+                        .and_then(|rest| rest.split_once("/ring"))
+                        .filter(|(_, r)| r.parse::<u64>().ok() == Some(ring))
+                        .and_then(|(a, _)| a.parse::<u32>().ok())
+                        .filter(|&a| a < self.header.sets)
+                        .ok_or_else(|| {
+                            self.bad(
+                                TOPIC_VIRTUAL,
+                                step,
+                                format!("frame_id {frame:?} at ring {ring} of the log time"),
+                            )
+                        })?;
+                    if positions.len() != self.header.configuration_len() {
+                        return Err(self.bad(
+                            TOPIC_VIRTUAL,
+                            step,
+                            format!(
+                                "{} values, size {} needs {}",
+                                positions.len(),
+                                self.header.size,
+                                self.header.configuration_len()
+                            ),
+                        ));
+                    }
+                    LogMessage::Virtual {
+                        step,
+                        set,
+                        ring: ring as u32,
+                        positions: &positions,
+                    }
+                }
+                TOPIC_STATE => LogMessage::State(self.decode_state(step, data)?),
+                _ => return Ok(Flow::Continue),
+            };
+            match f(message) {
+                Ok(ControlFlow::Continue(())) => Ok(Flow::Continue),
+                Ok(ControlFlow::Break(())) => Ok(Flow::Stop),
+                Err(e) => {
+                    failure = Some(e);
+                    Ok(Flow::Stop)
+                }
+            }
+        })?;
+        match failure {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+
+    /// Decodes a state checkpoint and checks it against the header's sets and padded frame.
+    fn decode_state(&self, step: u64, data: &[u8]) -> Result<EngineState, RecordError> {
+        let state = codec::decode_state(data).map_err(|r| self.bad(TOPIC_STATE, step, r))?;
         let padded = self.header.padded_cells();
         let fits = state.step == step
             && state.fields.len() == self.header.sets as usize
@@ -354,7 +503,27 @@ impl LogReader {
                 ),
             ));
         }
-        Ok(Some(state))
+        Ok(state)
+    }
+
+    fn decode_ghosts(
+        &self,
+        step: u64,
+        data: &[u8],
+    ) -> Result<Vec<(i64, i64, f64, f64)>, RecordError> {
+        let ghosts = codec::decode_ghosts(data).map_err(|r| self.bad(TOPIC_GHOSTS, step, r))?;
+        if ghosts.len() != self.header.ghost_cells() {
+            return Err(self.bad(
+                TOPIC_GHOSTS,
+                step,
+                format!(
+                    "{} ghosts, the header implies {}",
+                    ghosts.len(),
+                    self.header.ghost_cells()
+                ),
+            ));
+        }
+        Ok(ghosts)
     }
 
     fn decode_configuration(
@@ -551,22 +720,52 @@ impl LogReader {
         last: u64,
         mut on: impl FnMut(&MessageHeader, &[u8]) -> Result<Flow, RecordError>,
     ) -> Result<(), RecordError> {
+        self.messages_of(&[topic], first, last, |_, header, data| on(header, data))
+    }
+
+    /// Calls `on(k, header, data)` for the messages of any of `topics` (`k` the topic's index
+    /// in `topics`) logged in `first..=last` (ns), in one pass: log-time order through the
+    /// index, else file order.
+    fn messages_of(
+        &self,
+        topics: &[&str],
+        first: u64,
+        last: u64,
+        mut on: impl FnMut(usize, &MessageHeader, &[u8]) -> Result<Flow, RecordError>,
+    ) -> Result<(), RecordError> {
+        let index_of = |topic: &str| topics.iter().position(|t| *t == topic);
         if let Some(summary) = &self.summary {
+            let ids: BTreeMap<u16, usize> = summary
+                .channels
+                .values()
+                .filter_map(|c| Some((c.id, index_of(&c.topic)?)))
+                .collect();
+            if ids.is_empty() {
+                return Ok(());
+            }
             let options = IndexedReaderOptions::new()
-                .include_topics([topic])
+                .include_topics(topics.iter().copied())
                 .starting_at(first)
                 .ending_at(last);
-            return self.indexed(summary, options, on);
+            return self.indexed(summary, options, |header, data| {
+                match ids.get(&header.channel_id) {
+                    Some(&k) => on(k, header, data),
+                    None => Ok(Flow::Continue),
+                }
+            });
         }
-        let mut channel = None;
+        let mut ids: BTreeMap<u16, usize> = BTreeMap::new();
         let end = self.scan(|record| {
             match record {
-                Record::Channel(c) if c.topic == topic => channel = Some(c.id),
-                Record::Message { header, data }
-                    if Some(header.channel_id) == channel
-                        && (first..=last).contains(&header.log_time) =>
-                {
-                    return on(&header, &data);
+                Record::Channel(c) => {
+                    if let Some(k) = index_of(&c.topic) {
+                        ids.insert(c.id, k);
+                    }
+                }
+                Record::Message { header, data } if (first..=last).contains(&header.log_time) => {
+                    if let Some(&k) = ids.get(&header.channel_id) {
+                        return on(k, &header, &data);
+                    }
                 }
                 _ => {}
             }

@@ -6,10 +6,11 @@
 //!   lattice for the ring's horizontal segments and a transposed copy for its vertical ones, so
 //!   a column of a corner leader's ring is as cheap as a row. The kernel is plain contiguous
 //!   loads and adds over `(x, y)` pairs, vectorised across cells.
-//! - **In place, ring after ring.** A ring's targets go to a scratch buffer, then back: when
-//!   ring `r` is computed, inner rings hold step `m`, ring `r` and outer rings step `m - 1`,
-//!   which is the dependency rule itself; fictitious cells keep their source's step `m - 1`
-//!   value until no cell of step `m` reads it any more (ring `r(source) + g` is done).
+//! - **In place, ring after ring.** When ring `r` is computed, inner rings hold step `m`, ring
+//!   `r` and outer rings step `m - 1`, which is the dependency rule itself; the kernel's
+//!   delayed stores keep a ring's cells reading each other's old values, and fictitious cells
+//!   keep their source's step `m - 1` value until no cell of step `m` reads it any more (ring
+//!   `r(source) + g` is done).
 //! - **Temporal blocking.** Step `m + 1`'s ring `r` needs step `m` only up to ring `r + g`, so
 //!   [`RingField::advance`] carries `K` steps through the rings on a skewed wavefront: ring `r`
 //!   of step `m + k` runs at wave `r + 2 g k`. The few rings in flight stay in cache and the
@@ -63,8 +64,8 @@ impl SweepPath {
 pub struct RingField {
     plan: Plan,
     grid: Grid,
-    /// Interleaved `x, y` per location.
-    buf: Vec<f64>,
+    /// Interleaved `x, y` per location, on 64-byte lines (see [`RingField::data`]).
+    buf: Vec<Line>,
     /// A ring's targets before they are stored.
     scratch: Vec<f64>,
     coeffs: [f64; 2],
@@ -93,7 +94,7 @@ impl RingField {
             Vec::new()
         };
         RingField {
-            buf: vec![0.0; 2 * plan.locations],
+            buf: vec![Line([0.0; 8]); (2 * plan.locations).div_ceil(8)],
             scratch: vec![0.0; 2 * plan.scratch],
             plan,
             grid: *grid,
@@ -117,15 +118,17 @@ impl RingField {
     /// refreshes its seam copies. Fictitious cells are left alone (see
     /// [`RingField::refresh_ghosts`]).
     pub fn compute_ring(&mut self, r: usize) {
-        let plan = &self.plan;
+        let (lo, hi) = self.plan.computed;
         assert!(
-            (plan.computed.0..plan.computed.1).contains(&r),
+            (lo..hi).contains(&r),
             "ring {r} is not computed by this field"
         );
+        let in_place = self.plan.in_place[r];
+        let base = as_f64_mut(&mut self.buf).as_mut_ptr();
+        let scratch = self.scratch.as_mut_ptr();
+        let plan = &self.plan;
         let slots = plan.slots;
         let runs = &plan.runs[plan.run_start[r] as usize..plan.run_start[r + 1] as usize];
-        let base = self.buf.as_ptr();
-        let scratch = self.scratch.as_mut_ptr();
         let mut ptrs = [std::ptr::null::<f64>(); 24];
         for run in runs {
             let ins = &plan.ins[run.ins as usize..run.ins as usize + slots];
@@ -133,31 +136,38 @@ impl RingField {
                 // SAFETY: `Plan::check` bounds every input range by the field's length.
                 *ptr = unsafe { base.add(2 * at as usize) };
             }
-            // SAFETY: `Plan::check` bounds every input range by the field and every output
-            // range by the scratch, a different allocation.
-            unsafe {
-                (self.run)(
-                    scratch.add(2 * run.scratch as usize),
-                    &ptrs[..slots],
-                    2 * run.len as usize,
-                    self.coeffs,
-                )
+            let out = if in_place {
+                // SAFETY: as above, for the output range.
+                unsafe { base.add(2 * run.out as usize) }
+            } else {
+                // SAFETY: `Plan::check` bounds the run's scratch range.
+                unsafe { scratch.add(2 * run.scratch as usize) }
             };
+            // SAFETY: ranges in bounds (above). In place, the run's inputs overlap its output
+            // only in its own row, at most `g <= 2` cells either side (the plan builds them so
+            // and `independent` checked no other run's reads reach it), which the kernel's
+            // delayed stores allow; otherwise the output is the scratch, disjoint from the field.
+            unsafe { (self.run)(out, &ptrs[..slots], 2 * run.len as usize, self.coeffs) };
         }
-        for run in runs {
-            let (out, at, len) = (
-                2 * run.out as usize,
-                2 * run.scratch as usize,
-                2 * run.len as usize,
-            );
-            self.buf[out..out + len].copy_from_slice(&self.scratch[at..at + len]);
+        let buf = as_f64_mut(&mut self.buf);
+        let plan = &self.plan;
+        if !in_place {
+            for run in runs {
+                let (out, at, len) = (
+                    2 * run.out as usize,
+                    2 * run.scratch as usize,
+                    2 * run.len as usize,
+                );
+                buf[out..out + len].copy_from_slice(&self.scratch[at..at + len]);
+            }
         }
-        copy(&mut self.buf, &plan.seams, &plan.seam_start, r);
+        copy(buf, &plan.seams, &plan.seam_start, r);
     }
 
     /// Fictitious cells whose source is in ring `r` take their source's value.
     pub fn refresh_ghosts(&mut self, r: usize) {
-        copy(&mut self.buf, &self.plan.ghosts, &self.plan.ghost_start, r);
+        let buf = as_f64_mut(&mut self.buf);
+        copy(buf, &self.plan.ghosts, &self.plan.ghost_start, r);
     }
 
     /// Every stored fictitious cell takes its source's value.
@@ -171,11 +181,12 @@ impl RingField {
     /// Sets every cell of ring 0 (the leader set) to `d`, with its seam copies.
     pub fn set_leaders(&mut self, d: [f64; 2]) {
         assert_eq!(self.plan.available.0, 0, "ring 0 is not stored here");
+        let buf = as_f64_mut(&mut self.buf);
         for &at in &self.ring0 {
-            self.buf[2 * at as usize] = d[0];
-            self.buf[2 * at as usize + 1] = d[1];
+            buf[2 * at as usize] = d[0];
+            buf[2 * at as usize + 1] = d[1];
         }
-        copy(&mut self.buf, &self.plan.seams, &self.plan.seam_start, 0);
+        copy(buf, &self.plan.seams, &self.plan.seam_start, 0);
     }
 
     /// Sets rings `a..b` from `xs`, `ys` in ring order (as [`Rings::rings`]), with their seam
@@ -183,14 +194,15 @@ impl RingField {
     pub fn set_rings(&mut self, rings: &Rings, a: usize, b: usize, xs: &[f64], ys: &[f64]) {
         let cells = rings.rings(a, b);
         assert!(xs.len() == cells.len() && ys.len() == cells.len());
+        let buf = as_f64_mut(&mut self.buf);
         for ((&p, &x), &y) in cells.iter().zip(xs).zip(ys) {
             let at = self.plan.primary_of[true_index(&self.grid, p as usize)];
             assert_ne!(at, u32::MAX, "ring not stored by this field");
-            self.buf[2 * at as usize] = x;
-            self.buf[2 * at as usize + 1] = y;
+            buf[2 * at as usize] = x;
+            buf[2 * at as usize + 1] = y;
         }
         for r in a..b {
-            copy(&mut self.buf, &self.plan.seams, &self.plan.seam_start, r);
+            copy(buf, &self.plan.seams, &self.plan.seam_start, r);
         }
     }
 
@@ -198,10 +210,11 @@ impl RingField {
     pub fn get_rings(&self, rings: &Rings, a: usize, b: usize, xs: &mut [f64], ys: &mut [f64]) {
         let cells = rings.rings(a, b);
         assert!(xs.len() == cells.len() && ys.len() == cells.len());
+        let buf = as_f64(&self.buf);
         for ((&p, x), y) in cells.iter().zip(xs).zip(ys) {
             let at = self.plan.primary_of[true_index(&self.grid, p as usize)] as usize;
-            *x = self.buf[2 * at];
-            *y = self.buf[2 * at + 1];
+            *x = buf[2 * at];
+            *y = buf[2 * at + 1];
         }
     }
 
@@ -209,7 +222,8 @@ impl RingField {
     #[inline]
     pub fn get(&self, p: usize) -> [f64; 2] {
         let at = self.plan.primary_of[true_index(&self.grid, p)] as usize;
-        [self.buf[2 * at], self.buf[2 * at + 1]]
+        let buf = as_f64(&self.buf);
+        [buf[2 * at], buf[2 * at + 1]]
     }
 
     /// Padded row-major `(ux, uy)`, fictitious cells as their sources (a field over all rings).
@@ -245,7 +259,7 @@ impl RingField {
         };
         for wave in 0..=last + g + tail * 2 * g {
             for (k, &d) in ds.iter().enumerate() {
-                let Some(r) = wave.checked_sub(2 * g * k) else {
+                let Some(r) = wave.checked_sub(g * k) else {
                     break;
                 };
                 if r > last + g {
@@ -273,6 +287,26 @@ impl RingField {
     }
 }
 
+/// Eight `f64`s on a 64-byte boundary: the field's storage unit, so that runs starting on a
+/// column that is a multiple of 4 load and store whole cache lines.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct Line([f64; 8]);
+
+/// The lines as `f64`s: location `l` holds `x` at `2 l` and `y` at `2 l + 1`.
+#[inline]
+fn as_f64(lines: &[Line]) -> &[f64] {
+    // SAFETY: `Line` is `repr(C)` around `[f64; 8]` (size 64, no padding), so the lines are one
+    // contiguous run of `8 * len` initialised `f64`s.
+    unsafe { std::slice::from_raw_parts(lines.as_ptr().cast(), 8 * lines.len()) }
+}
+
+#[inline]
+fn as_f64_mut(lines: &mut [Line]) -> &mut [f64] {
+    // SAFETY: as in `as_f64`, borrowed uniquely.
+    unsafe { std::slice::from_raw_parts_mut(lines.as_mut_ptr().cast(), 8 * lines.len()) }
+}
+
 /// Applies the copies `[dst, src]` of ring `r`.
 fn copy(buf: &mut [f64], copies: &[[u32; 2]], start: &[u32], r: usize) {
     for &[dst, src] in &copies[start[r] as usize..start[r + 1] as usize] {
@@ -287,35 +321,4 @@ fn true_index(grid: &Grid, p: usize) -> usize {
     let (i, j) = grid.coords(p);
     let last = grid.size() as isize - 1;
     (j.clamp(0, last) * grid.size() as isize + i.clamp(0, last)) as usize
-}
-
-#[doc(hidden)]
-pub fn microbench_kernel(cells: usize, rows_apart: usize, reps: usize, isa: Isa) -> f64 {
-    let run = simd::select::<8, 16>(isa);
-    let stride = 2 * (cells + 8);
-    let buf = vec![1.0f64; stride * (rows_apart * 5 + 2)];
-    let mut out = vec![0.0f64; 2 * cells];
-    let mut ptrs = Vec::new();
-    for (di, dj) in crate::law::FIRST_OFFSETS
-        .iter()
-        .chain(&crate::law::SECOND_OFFSETS)
-    {
-        let row = (2 + dj) as usize * rows_apart;
-        ptrs.push(buf[row * stride + (4 + di) as usize * 2..].as_ptr());
-    }
-    let cpu = || -> u64 {
-        std::fs::read_to_string("/proc/thread-self/schedstat")
-            .unwrap()
-            .split_whitespace()
-            .next()
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
-    let t = cpu();
-    for _ in 0..reps {
-        unsafe { run(out.as_mut_ptr(), &ptrs, 2 * cells, [1.0 / 24.0, 1.0 / 24.0]) };
-        std::hint::black_box(&mut out);
-    }
-    (cpu() - t) as f64 / (reps * cells) as f64
 }

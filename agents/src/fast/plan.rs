@@ -16,10 +16,17 @@
 //! source's value and is refreshed when the step no longer needs the old one (see `RingField`).
 //!
 //! A run is a maximal stretch of one storage row whose cells are computed, share a ring and
-//! are stored there as primaries. The field is updated in place, ring after ring, with the
-//! ring's targets going to a scratch buffer first: so when ring `r` is computed, inner rings
-//! already hold the new step, ring `r` and outer rings the previous one, exactly the dependency
-//! rule of MODEL.md, with no per-cell or per-neighbour test.
+//! are stored there as primaries. The field is updated in place, ring after ring: so when ring
+//! `r` is computed, inner rings already hold the new step, ring `r` and outer rings the previous
+//! one, exactly the dependency rule of MODEL.md, with no per-cell or per-neighbour test. Within
+//! a ring, cells must read each other's old values: a run reads its own row only `g` cells
+//! either side, so the kernel stores each block of targets only after computing the next block
+//! (see `simd`); a ring where some run reads another run's cells directly (a tiny ring around
+//! a centre leader, odd set shapes) computes into a scratch buffer and stores afterwards.
+//!
+//! Every storage row is placed so that location `x` of the row is congruent to `x` modulo 4:
+//! a cell is 16 bytes, so columns that are equal modulo 4 share their 64-byte alignment across
+//! rows, and runs starting at a lattice edge start on a cache line.
 
 use crate::lattice::{Grid, Rings};
 use crate::law::{FIRST_OFFSETS, Law, SECOND_OFFSETS};
@@ -92,6 +99,8 @@ pub(crate) struct Plan {
     pub ins: Vec<u32>,
     /// Cells of the largest ring's runs: the scratch a ring needs.
     pub scratch: usize,
+    /// Whether ring `r` can be stored run by run as it is computed (see the module docs).
+    pub in_place: Vec<bool>,
     /// Seam copies `[copy, primary]` of ring `r`: `seams[seam_start[r]..seam_start[r + 1]]`.
     pub seams: Vec<[u32; 2]>,
     pub seam_start: Vec<u32>,
@@ -136,13 +145,17 @@ impl Layout {
         let mut at = 0u64;
         for o in 0..2 {
             for yi in 0..self.lo[o].len() {
-                self.base[o][yi] = at;
                 if self.hi[o][yi] >= self.lo[o][yi] {
+                    // base + (x - lo) = x (mod 4).
+                    at += (self.lo[o][yi] - at as i64).rem_euclid(4) as u64;
+                    self.base[o][yi] = at;
                     at += (self.hi[o][yi] - self.lo[o][yi] + 1) as u64;
+                } else {
+                    self.base[o][yi] = at;
                 }
             }
         }
-        at
+        at.next_multiple_of(4)
     }
 
     fn loc(&self, o: usize, x: i64, y: i64) -> u32 {
@@ -153,6 +166,24 @@ impl Layout {
         let yi = (y + self.g) as usize;
         (self.base[o][yi] + (x - self.lo[o][yi]) as u64) as u32
     }
+}
+
+/// Whether a ring's runs can be stored as they are computed: no run reads another run's
+/// outputs (a run's reads of its own row are handled by the kernel's delayed stores).
+fn independent(runs: &[(Run, Vec<u32>)]) -> bool {
+    let mut outs: Vec<(u32, u32)> = runs.iter().map(|(r, _)| (r.out, r.out + r.len)).collect();
+    outs.sort_unstable();
+    runs.iter().enumerate().all(|(k, (run, ins))| {
+        ins.iter().all(|&at| {
+            let (a, b) = (at, at + run.len);
+            // Output ranges that overlap [a, b), other than this run's own.
+            let first = outs.partition_point(|&(_, end)| end <= a);
+            outs[first..]
+                .iter()
+                .take_while(|&&(start, _)| start < b)
+                .all(|&(start, _)| start == runs[k].0.out)
+        })
+    })
 }
 
 /// Orientation coordinates of lattice cell `(i, j)`: `H` is `(i, j)`, `V` is `(j, i)`.
@@ -292,7 +323,7 @@ impl Plan {
                 .map(|&(di, dj)| orient(o, di as i64, dj as i64))
                 .collect()
         });
-        for o in 0..2 {
+        for (o, o_offsets) in o_offsets.iter().enumerate() {
             for y in -gi..ni + gi {
                 let yi = (y + gi) as usize;
                 let (xlo, xhi) = (layout.lo[o][yi], layout.hi[o][yi]);
@@ -300,7 +331,7 @@ impl Plan {
                 let mut open: Option<(i64, u32)> = None;
                 let mut flush = |open: &mut Option<(i64, u32)>, end: i64| {
                     if let Some((x0, r)) = open.take() {
-                        let ins = o_offsets[o]
+                        let ins = o_offsets
                             .iter()
                             .map(|&(dx, dy)| layout.loc(o, x0 + dx, y + dy))
                             .collect();
@@ -345,11 +376,15 @@ impl Plan {
         let mut ins = Vec::new();
         let mut run_start = Vec::with_capacity(max_ring + 2);
         let mut scratch = 0;
+        let mut in_place = Vec::with_capacity(max_ring + 1);
         for list in runs_of {
             run_start.push(runs.len() as u32);
+            in_place.push(independent(&list));
             let mut at = 0u32;
             for (mut run, slots_in) in list {
                 run.ins = ins.len() as u32;
+                // Scratch places keep the storage's alignment modulo 4.
+                at += (run.out as i64 - at as i64).rem_euclid(4) as u32;
                 run.scratch = at;
                 at += run.len;
                 ins.extend(slots_in);
@@ -382,6 +417,7 @@ impl Plan {
             run_start,
             ins,
             scratch,
+            in_place,
             seams,
             seam_start,
             ghosts,

@@ -13,9 +13,14 @@
 /// Computes `n` outputs at `out` from input rows `ins` (`F` first-neighbour slots, then `S`
 /// second-neighbour ones) with coefficients `c = [c1, c2]`.
 ///
+/// Outputs are stored 8 values behind the computation (a block is stored only after the next
+/// block's inputs are read, the last blocks after every input is read), so `out` may be an
+/// input row itself, read up to 4 values (2 cells) either side of each output: every such read
+/// sees the old value, as the law requires of cells in the same ring.
+///
 /// # Safety
 /// `ins.len() == F + S`; every `ins[k]` is valid for reading `n` `f64`s and `out` for writing
-/// `n`; no input range read here overlaps `out`'s range.
+/// `n`; an input range overlaps `out`'s only as said above.
 pub(crate) type RunFn = unsafe fn(out: *mut f64, ins: &[*const f64], n: usize, c: [f64; 2]);
 
 /// The instruction set a fast sweep runs its kernel with.
@@ -92,43 +97,49 @@ unsafe fn portable_body<const F: usize, const S: usize>(
     c: [f64; 2],
 ) {
     assert_eq!(ins.len(), F + S);
-    let mut i = 0;
-    while i + LANES <= n {
+    let chunk = |i: usize, width: usize| {
         let mut s1 = [0.0f64; LANES];
         let mut s2 = [0.0f64; LANES];
         for &p in &ins[..F] {
             // SAFETY: the caller guarantees `n` readable values from every input.
-            let row = unsafe { std::slice::from_raw_parts(p.add(i), LANES) };
-            for l in 0..LANES {
+            let row = unsafe { std::slice::from_raw_parts(p.add(i), width) };
+            for l in 0..width {
                 s1[l] += row[l];
             }
         }
         for &p in &ins[F..] {
             // SAFETY: as above.
-            let row = unsafe { std::slice::from_raw_parts(p.add(i), LANES) };
-            for l in 0..LANES {
+            let row = unsafe { std::slice::from_raw_parts(p.add(i), width) };
+            for l in 0..width {
                 s2[l] += row[l];
             }
         }
-        for l in 0..LANES {
-            // SAFETY: `out` is writable for `n` values and overlaps no input.
-            unsafe { *out.add(i + l) = combine::<F, S>(s1[l], s2[l], c) };
+        let mut t = [0.0f64; LANES];
+        for l in 0..width {
+            t[l] = combine::<F, S>(s1[l], s2[l], c);
+        }
+        t
+    };
+    let store = |at: usize, t: &[f64; LANES], width: usize| {
+        // SAFETY: `out` is writable for `n` values.
+        let dst = unsafe { std::slice::from_raw_parts_mut(out.add(at), width) };
+        dst.copy_from_slice(&t[..width]);
+    };
+    let mut pending: Option<(usize, [f64; LANES])> = None;
+    let mut i = 0;
+    while i + LANES <= n {
+        let t = chunk(i, LANES);
+        if let Some((at, p)) = pending.replace((i, t)) {
+            store(at, &p, LANES);
         }
         i += LANES;
     }
-    while i < n {
-        let (mut s1, mut s2) = (0.0f64, 0.0f64);
-        for &p in &ins[..F] {
-            // SAFETY: as above.
-            s1 += unsafe { *p.add(i) };
-        }
-        for &p in &ins[F..] {
-            // SAFETY: as above.
-            s2 += unsafe { *p.add(i) };
-        }
-        // SAFETY: as above.
-        unsafe { *out.add(i) = combine::<F, S>(s1, s2, c) };
-        i += 1;
+    let tail = (i < n).then(|| chunk(i, n - i));
+    if let Some((at, p)) = pending {
+        store(at, &p, LANES);
+    }
+    if let Some(t) = tail {
+        store(i, &t, n - i);
     }
 }
 
@@ -175,7 +186,12 @@ unsafe fn avx512<const F: usize, const S: usize>(
             _mm512_add_pd(_mm512_mul_pd(s1, c1), _mm512_mul_pd(s2, c2))
         }
     };
+    let block = |p: *const f64, mask: __mmask8| {
+        // SAFETY: masked lanes are neither read nor faulted on; the rest is within range.
+        unsafe { _mm512_maskz_loadu_pd(mask, p) }
+    };
     let mut i = 0;
+    let mut pending: Option<(usize, [__m512d; 4])> = None;
     // SAFETY (all loads and stores below): within the caller's `n` values of each row.
     unsafe {
         while i + 32 <= n {
@@ -193,24 +209,39 @@ unsafe fn avx512<const F: usize, const S: usize>(
                     *s = _mm512_add_pd(*s, _mm512_loadu_pd(p.add(8 * v)));
                 }
             }
-            for v in 0..4 {
-                _mm512_storeu_pd(out.add(i + 8 * v), comb(s1[v], s2[v]));
+            let t = [0, 1, 2, 3].map(|v| comb(s1[v], s2[v]));
+            if let Some((at, p)) = pending.replace((i, t)) {
+                for (v, x) in p.iter().enumerate() {
+                    _mm512_storeu_pd(out.add(at + 8 * v), *x);
+                }
             }
             i += 32;
         }
+        // The last (up to 4) vectors, the final one masked: all computed before any store.
+        let mut tail = [(0usize, 0 as __mmask8, _mm512_setzero_pd()); 4];
+        let mut count = 0;
         while i < n {
             let left = n - i;
             let mask: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
             let mut s1 = _mm512_setzero_pd();
             let mut s2 = _mm512_setzero_pd();
             for &p in &ins[..F] {
-                s1 = _mm512_add_pd(s1, _mm512_maskz_loadu_pd(mask, p.add(i)));
+                s1 = _mm512_add_pd(s1, block(p.add(i), mask));
             }
             for &p in &ins[F..] {
-                s2 = _mm512_add_pd(s2, _mm512_maskz_loadu_pd(mask, p.add(i)));
+                s2 = _mm512_add_pd(s2, block(p.add(i), mask));
             }
-            _mm512_mask_storeu_pd(out.add(i), mask, comb(s1, s2));
+            tail[count] = (i, mask, comb(s1, s2));
+            count += 1;
             i += 8;
+        }
+        if let Some((at, p)) = pending {
+            for (v, x) in p.iter().enumerate() {
+                _mm512_storeu_pd(out.add(at + 8 * v), *x);
+            }
+        }
+        for &(at, mask, x) in &tail[..count] {
+            _mm512_mask_storeu_pd(out.add(at), mask, x);
         }
     }
 }

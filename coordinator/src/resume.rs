@@ -1,0 +1,536 @@
+//! `swarm resume`: continues a stopped or crashed run from its last complete step.
+//!
+//! The input log is never modified. A new log gets every recorded step copied from the input
+//! (one streaming pass, so a truncated log is read once), then the steps after it, computed by
+//! the single-process engine and written through [`Recording`], the path `swarm run` uses. The
+//! engine starts from the log's latest `/swarm/state` checkpoint and re-simulates the steps
+//! recorded after it, checking each against the log bit for bit, so the new steps continue
+//! exactly the recorded run. A log that records virtual configurations is re-simulated from
+//! step 0 instead (such logs are small scenes): virtual configurations cannot be restored from
+//! a checkpoint, and every recorded step is still checked.
+
+use crate::run::{Recording, RunOutcome, log_header, progress_bar, stop_flag};
+use crate::verify::embedded_config;
+use anyhow::{Context, Result, bail};
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+use swarm_agents::transport::StepReport;
+use swarm_agents::{Engine, EngineState};
+use swarm_recorder::{
+    Compression, LogMessage, LogReader, LogWriter, TOPIC_CONFIGURATION, TOPIC_GHOSTS, TOPIC_STATE,
+    TOPIC_STEP, WriterOptions,
+};
+
+/// Everything `swarm resume` was asked for.
+#[derive(Debug, Clone)]
+pub struct ResumeRequest {
+    /// The log to continue.
+    pub log: PathBuf,
+    /// The last step of the completed log; `None` for the header's `steps_planned`.
+    pub steps: Option<u64>,
+    /// Where the completed log goes; `None` for [`default_out`].
+    pub out: Option<PathBuf>,
+    /// Chunk compression of the new log.
+    pub compression: Compression,
+    /// Show a progress bar on stderr (when it is a terminal).
+    pub progress: bool,
+}
+
+/// What `swarm resume` did.
+#[derive(Debug, Clone)]
+pub enum Resumed {
+    /// The log already holds every step asked for; nothing was written.
+    AlreadyComplete {
+        /// The input log.
+        log: PathBuf,
+        /// Its last complete step.
+        last: u64,
+        /// The step asked for.
+        target: u64,
+    },
+    /// A new, complete log was written.
+    Written(ResumeOutcome),
+}
+
+/// A resumed run.
+#[derive(Debug, Clone)]
+pub struct ResumeOutcome {
+    /// The input log.
+    pub input: PathBuf,
+    /// The input's last complete step (`None`: it held no complete step).
+    pub recorded: Option<u64>,
+    /// The checkpoint the engine started from (`None`: re-simulated from step 0).
+    pub checkpoint: Option<u64>,
+    /// Recorded steps re-simulated and found bit-identical (after the checkpoint, or all).
+    pub checked: u64,
+    /// The new steps: `steps_done` counts all steps of the new log, `wall` and the rates cover
+    /// the steps computed here.
+    pub run: RunOutcome,
+}
+
+/// `<stem>.resumed.mcap` next to `log`.
+pub fn default_out(log: &Path) -> PathBuf {
+    let stem = log
+        .file_stem()
+        .map_or_else(|| "swarm".into(), |s| s.to_string_lossy().into_owned());
+    log.with_file_name(format!("{stem}.resumed.mcap"))
+}
+
+/// Whether `a` and `b` name the same file (`b` may not exist yet).
+fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+        _ => false,
+    }
+}
+
+/// The latest checkpoint and the last complete step, from the indexes of a finished log or
+/// from one streaming pass over a truncated one.
+fn last_state_and_step(reader: &LogReader) -> Result<(Option<EngineState>, Option<u64>)> {
+    if reader.is_indexed() {
+        let last = match reader.last_step() {
+            Ok(m) => Some(m),
+            Err(swarm_recorder::RecordError::Empty { .. }) => None,
+            Err(e) => return Err(e.into()),
+        };
+        return Ok((reader.last_state()?, last));
+    }
+    let mut state = None;
+    let mut last = None;
+    reader.for_each_message(&[TOPIC_STATE, TOPIC_CONFIGURATION], 0..=u64::MAX, |m| {
+        match m {
+            LogMessage::State(s) => state = Some(s),
+            LogMessage::Configuration { step, .. } => last = Some(step),
+            _ => {}
+        }
+        Ok::<_, anyhow::Error>(ControlFlow::Continue(()))
+    })?;
+    Ok((state, last))
+}
+
+/// The first cell where `simulated` and `recorded` differ, as an error naming step and cell.
+fn check_configuration(
+    log: &Path,
+    size: usize,
+    step: u64,
+    recorded: &[f64],
+    simulated: &[f64],
+) -> Result<()> {
+    let differs = |k: usize| recorded.get(k).map(|v| v.to_bits()) != Some(simulated[k].to_bits());
+    if recorded.len() != simulated.len() {
+        bail!(
+            "{}: step {step} has {} values, the scene needs {}",
+            log.display(),
+            recorded.len(),
+            simulated.len()
+        );
+    }
+    if let Some(k) = (0..simulated.len()).find(|&k| differs(k)) {
+        let c = k / 2;
+        bail!(
+            "{}: step {step} cell ({}, {}) differs from the re-simulation: recorded ({}, {}), \
+             re-simulated ({}, {}); the log does not continue this scene, so it cannot be resumed",
+            log.display(),
+            c % size,
+            c / size,
+            recorded[2 * c],
+            recorded[2 * c + 1],
+            simulated[2 * c],
+            simulated[2 * c + 1]
+        );
+    }
+    Ok(())
+}
+
+/// Continues the run `req.log` records; see the [module docs](self).
+pub fn resume(req: &ResumeRequest) -> Result<Resumed> {
+    let log = &req.log;
+    let reader = LogReader::open(log).with_context(|| format!("opening {}", log.display()))?;
+    let header = reader.header().clone();
+    if !header.approximate.is_empty() {
+        bail!(
+            "{}: the run was approximate ({}); there is no exact continuation",
+            log.display(),
+            header.approximate.join(", ")
+        );
+    }
+    let config = embedded_config(&reader)?;
+    if config.scenario.leaders.iter().any(|l| l.motion.is_live()) {
+        bail!(
+            "{}: the scene has a live leader motion; its displacements came from another process \
+             and cannot be computed again",
+            log.display()
+        );
+    }
+    let target = req.steps.unwrap_or(header.steps_planned);
+    let (state, recorded) =
+        last_state_and_step(&reader).with_context(|| format!("reading {}", log.display()))?;
+    if let Some(last) = recorded
+        && last >= target
+    {
+        return Ok(Resumed::AlreadyComplete {
+            log: log.clone(),
+            last,
+            target,
+        });
+    }
+    let out = req.out.clone().unwrap_or_else(|| default_out(log));
+    if same_file(log, &out) {
+        bail!(
+            "{}: resume writes a new log and never overwrites its input; choose another --out",
+            out.display()
+        );
+    }
+    let opts = WriterOptions {
+        compression: req.compression,
+        ..WriterOptions::default()
+    };
+    let result = write_resumed(&reader, &config, target, state, recorded, &out, &opts, req);
+    if result.is_err() {
+        // A log that is not the continuation it claims to be must not be left behind.
+        let _ = std::fs::remove_file(&out);
+    }
+    result.map(Resumed::Written)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_resumed(
+    reader: &LogReader,
+    config: &crate::scene::RunConfig,
+    target: u64,
+    state: Option<EngineState>,
+    recorded: Option<u64>,
+    out: &Path,
+    opts: &WriterOptions,
+    req: &ResumeRequest,
+) -> Result<ResumeOutcome> {
+    let log = reader.path();
+    let scenario = &config.scenario;
+    let size = scenario.size;
+    let header = log_header(config, target);
+    let mut engine = Engine::new(scenario).context("building the engine")?;
+    let stop = stop_flag()?;
+    let mut sim = Simulation {
+        engine: &mut engine,
+        config,
+        target,
+        positions: Vec::new(),
+        virtual_buf: Vec::new(),
+        compute_ns: 0,
+    };
+    let mut checked = 0u64;
+    let (mut recording, checkpoint) = match recorded {
+        Some(last) if !config.record.virtual_configs => {
+            let checkpoint = match &state {
+                Some(s) => {
+                    sim.engine.restore(s).with_context(|| {
+                        format!(
+                            "{}: restoring the checkpoint of step {}",
+                            log.display(),
+                            s.step
+                        )
+                    })?;
+                    s.step
+                }
+                None => 0,
+            };
+            let writer = LogWriter::create(out, &header, opts)
+                .with_context(|| format!("creating the log {}", out.display()))?;
+            let (writer, n) = copy_steps(reader, writer, &mut sim, checkpoint, last)?;
+            checked = n;
+            (Recording::from_writer(writer), Some(checkpoint))
+        }
+        _ => {
+            let mut rec = Recording::create_with(out, &header, opts, sim.engine)?;
+            if let Some(last) = recorded {
+                // Re-simulate every recorded step (virtual configurations included), writing it
+                // as `swarm run` would and checking it against the log.
+                sim.engine.positions_into(&mut sim.positions);
+                let mut expected = 0u64;
+                reader.for_each_message(&[TOPIC_CONFIGURATION], 0..=last, |m| {
+                    let LogMessage::Configuration { step, positions } = m else {
+                        return Ok(ControlFlow::Continue(()));
+                    };
+                    if step != expected {
+                        bail!(
+                            "{}: step {step} follows step {} (steps must be consecutive from 0)",
+                            log.display(),
+                            expected as i64 - 1
+                        );
+                    }
+                    if step > 0 {
+                        sim.step(&mut rec, step)?;
+                    }
+                    check_configuration(log, size, step, positions, &sim.positions)?;
+                    checked += 1;
+                    expected += 1;
+                    Ok(ControlFlow::Continue(()))
+                })?;
+                if expected != last + 1 {
+                    bail!(
+                        "{}: the configurations end at step {}, before step {last}",
+                        log.display(),
+                        expected as i64 - 1
+                    );
+                }
+            }
+            (rec, None)
+        }
+    };
+    let first_new = recorded.map_or(1, |l| l + 1);
+    let compute_before = sim.compute_ns;
+    let bar = progress_bar(req.progress, target);
+    let computing = Instant::now();
+    let mut stopped = None;
+    let mut done = first_new - 1;
+    for m in first_new..=target {
+        if stop.load(Ordering::Relaxed) {
+            stopped = Some(format!("stopped by a signal after step {}", m - 1));
+            break;
+        }
+        sim.step(&mut recording, m)
+            .with_context(|| format!("recording step {m}"))?;
+        done = m;
+        bar.set_position(m);
+    }
+    let wall = computing.elapsed();
+    bar.finish_and_clear();
+    let (log_bytes, write) = recording.finish().context("finishing the log")?;
+    Ok(ResumeOutcome {
+        input: log.to_owned(),
+        recorded,
+        checkpoint,
+        checked,
+        run: RunOutcome {
+            name: config.name.clone(),
+            steps_planned: target,
+            steps_done: done,
+            cells: size * size,
+            agents: 0,
+            transport: "inline",
+            wall,
+            compute_ns: sim.compute_ns - compute_before,
+            wait_ns: 0,
+            write,
+            out: Some(out.to_owned()),
+            log_bytes,
+            stopped,
+            latencies_ns: Vec::new(),
+            intervals_ns: Vec::new(),
+        },
+    })
+}
+
+/// The engine continuing a run, and what stepping it needs.
+struct Simulation<'a> {
+    engine: &'a mut Engine,
+    config: &'a crate::scene::RunConfig,
+    target: u64,
+    /// The engine's positions after the last step.
+    positions: Vec<f64>,
+    virtual_buf: Vec<f64>,
+    compute_ns: u64,
+}
+
+impl Simulation<'_> {
+    /// Computes step `m` (the engine is at `m - 1`) and records it as `swarm run --transport
+    /// inline` does, virtual configurations and ghosts included when the scene records them.
+    fn step(&mut self, rec: &mut Recording, m: u64) -> Result<()> {
+        debug_assert_eq!(self.engine.step() + 1, m);
+        let ds = self.engine.prescribed(m);
+        let t = Instant::now();
+        if self.config.record.virtual_configs {
+            let mut failure = None;
+            let buf = &mut self.virtual_buf;
+            let mut obs = |v: swarm_agents::VirtualView<'_>| {
+                if failure.is_none() {
+                    v.positions_into(buf);
+                    if let Err(e) = rec.virtual_config(m, v.set, v.ring, buf) {
+                        failure = Some(e);
+                    }
+                }
+            };
+            self.engine.advance_with(&ds, Some(&mut obs));
+            if let Some(e) = failure {
+                return Err(e.context(format!("recording step {m}")));
+            }
+        } else {
+            self.engine.advance_with(&ds, None);
+        }
+        let elapsed = t.elapsed().as_nanos() as u64;
+        self.compute_ns += elapsed;
+        self.engine.positions_into(&mut self.positions);
+        let report = StepReport {
+            step: m,
+            ds,
+            compute_ns: vec![elapsed],
+            wait_ns: vec![0],
+            latency_ns: elapsed,
+        };
+        let ghosts = self
+            .config
+            .record
+            .ghosts
+            .then(|| self.engine.ghost_positions());
+        let engine = &*self.engine;
+        rec.step(
+            m == self.target,
+            &report,
+            &self.positions,
+            ghosts,
+            &mut || engine.state(),
+        )
+    }
+}
+
+/// Copies steps `0..=last` of `reader` into `writer` in one pass (configuration, step record,
+/// ghosts, checkpoints). The engine, at `checkpoint`, follows the copy from there and every
+/// copied step from the checkpoint on must equal it bit for bit (configuration and ghosts).
+/// Returns the writer with step `last` ended (with a checkpoint of it) and the number of steps
+/// checked.
+fn copy_steps(
+    reader: &LogReader,
+    mut writer: LogWriter,
+    sim: &mut Simulation<'_>,
+    checkpoint: u64,
+    last: u64,
+) -> Result<(LogWriter, u64)> {
+    let log = reader.path();
+    let size = sim.config.scenario.size;
+    let mut open: Option<u64> = None;
+    let mut open_has_state = false;
+    let mut checked = 0u64;
+    let topics = [TOPIC_CONFIGURATION, TOPIC_STEP, TOPIC_GHOSTS, TOPIC_STATE];
+    reader.for_each_message(&topics, 0..=last, |m| {
+        let step = m.step();
+        if open != Some(step) {
+            let expected = open.map_or(0, |s| s + 1);
+            if step != expected {
+                bail!(
+                    "{}: step {step} follows step {} (steps must be consecutive from 0)",
+                    log.display(),
+                    expected as i64 - 1
+                );
+            }
+            if let Some(s) = open {
+                writer.end_step(s)?;
+            }
+            open = Some(step);
+            open_has_state = false;
+            if step > checkpoint {
+                // Follow the recorded run from the checkpoint on.
+                let t = Instant::now();
+                sim.engine.advance();
+                sim.compute_ns += t.elapsed().as_nanos() as u64;
+            }
+            if step >= checkpoint {
+                sim.engine.positions_into(&mut sim.positions);
+                checked += u64::from(step > checkpoint);
+            }
+        }
+        match m {
+            LogMessage::Configuration { step, positions } => {
+                if step >= checkpoint {
+                    check_configuration(log, size, step, positions, &sim.positions)?;
+                }
+                writer.write_configuration(step, positions)?;
+            }
+            LogMessage::Step(info) => writer.write_step_info(&info)?,
+            LogMessage::Ghosts { step, ghosts } => {
+                if step >= checkpoint {
+                    let simulated = sim.engine.ghost_positions();
+                    let same = ghosts.len() == simulated.len()
+                        && ghosts.iter().zip(&simulated).all(|(a, b)| {
+                            (a.0, a.1, a.2.to_bits(), a.3.to_bits())
+                                == (b.0, b.1, b.2.to_bits(), b.3.to_bits())
+                        });
+                    if !same {
+                        bail!(
+                            "{}: the ghosts of step {step} differ from the re-simulation; the log \
+                             does not continue this scene, so it cannot be resumed",
+                            log.display()
+                        );
+                    }
+                }
+                writer.write_ghosts(step, &ghosts)?;
+            }
+            LogMessage::State(s) => {
+                writer.write_state(&s)?;
+                open_has_state = true;
+            }
+            LogMessage::Virtual { .. } => {}
+        }
+        Ok(ControlFlow::Continue(()))
+    })
+    .with_context(|| format!("copying {}", log.display()))?;
+    if open != Some(last) {
+        bail!(
+            "{}: the recorded steps end at {}, before step {last}",
+            log.display(),
+            open.map_or(-1, |s| s as i64)
+        );
+    }
+    if !open_has_state {
+        // A checkpoint at the junction, so a resumed log killed early resumes from here.
+        writer.write_state(&sim.engine.state())?;
+    }
+    writer.end_step(last)?;
+    Ok((writer, checked))
+}
+
+/// Prints what `resume` did, in the layout of `swarm run`'s summary.
+pub fn print_summary(out: &mut dyn std::io::Write, r: &Resumed) -> Result<()> {
+    let o = match r {
+        Resumed::AlreadyComplete { log, last, target } => {
+            writeln!(
+                out,
+                "{} already holds steps 0..={last} (asked for {target}); nothing written",
+                log.display()
+            )?;
+            return Ok(());
+        }
+        Resumed::Written(o) => o,
+    };
+    let run = &o.run;
+    writeln!(out, "scene:      {}", run.name)?;
+    writeln!(
+        out,
+        "steps:      {} of {}",
+        run.steps_done, run.steps_planned
+    )?;
+    let from = match (o.recorded, o.checkpoint) {
+        (None, _) => "no complete step; computed from step 0".to_string(),
+        (Some(last), Some(cp)) => format!(
+            "steps 0..={last} copied; checkpoint at step {cp}, {} steps after it re-simulated bit-identical",
+            o.checked
+        ),
+        (Some(last), None) => format!(
+            "steps 0..={last} re-simulated from step 0 (virtual configurations), {} bit-identical",
+            o.checked
+        ),
+    };
+    writeln!(out, "resumed:    {} ({from})", o.input.display())?;
+    let new = run.steps_done.saturating_sub(o.recorded.map_or(0, |l| l));
+    writeln!(out, "computed:   {new} new steps")?;
+    writeln!(out, "cells:      {}", run.cells)?;
+    writeln!(out, "agents:     none (single-process engine)")?;
+    writeln!(out, "wall time:  {:.3} s", run.wall.as_secs_f64())?;
+    let rate = (run.cells as f64 * new as f64) / run.wall.as_secs_f64().max(1e-9);
+    writeln!(out, "throughput: {rate:.3e} cell updates/s")?;
+    writeln!(
+        out,
+        "time:       compute {:.1} ms, recording {:.1} ms",
+        run.compute_ns as f64 / 1e6,
+        run.write.as_secs_f64() * 1e3
+    )?;
+    if let Some(p) = &run.out {
+        writeln!(out, "log:        {} ({} bytes)", p.display(), run.log_bytes)?;
+    }
+    if let Some(why) = &run.stopped {
+        writeln!(out, "stopped:    {why}")?;
+    }
+    Ok(())
+}
