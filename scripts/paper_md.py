@@ -47,7 +47,7 @@ def cmd(stem, src="scenes/paper"):
 
 
 def test(name):
-    return f"`cargo test --release -p swarm-tests --test paper {name} -- --include-ignored`"
+    return f"`{name}`"
 
 
 out = []
@@ -71,7 +71,10 @@ p(
     "21 x 21 (`L = 20`), the leader at the bottom-right vertex `(20, 0)`. Some claims depend "
     "on the size (the body's relaxation time grows with it); where they do, an 11 x 11 run of "
     "the same scene (made by the script in its work folder, not in `scenes/`) is shown too. "
-    "Speeds are lattice units per step along the unit vector of the direction."
+    "Speeds are lattice units per step along the unit vector of the direction. `swarm` below "
+    "is `target/release/swarm`; the tests named are in `tests/tests/paper.rs` "
+    "(`cargo test --release -p swarm-tests --test paper NAME`, with `-- --include-ignored` for "
+    "the ignored ones)."
 )
 p("")
 
@@ -93,7 +96,7 @@ figures = [
     ("fig11-translation", "Figure 11: FNI, pull at v = 0.01, with axes, t = 1, 200, 700, 1000"),
     ("fig12-push-v005", "Figure 12 (a-e): FNI, along (-1, 1) at v = 0.05, t = 1, 50, 100, 150, 200"),
     ("fig12-push-v010", "Figure 12 (f-j): FNI, along (-1, 1) at v = 0.1, same steps"),
-    ("fig13-accelerated", "Figure 13: FNI, accelerated leader (v0 = 0.01, a = 0.01), t = 1, 200, 400 (the leader is 804 units away at t = 400, so the body is a dot at this common scale)"),
+    ("fig13-accelerated", "Figure 13: FNI, accelerated leader (v0 = 0.01, a = 0.01), t = 1, 200, 400 (with the paper's parameters the leader has travelled 804 units at t = 400, so at one common scale the body is a small tangle at the far end of the bonds)"),
     ("fig14-stop-at-500", "Figure 14: FNI, v = 0.03 until t = 500 then still, t = 1, 250, 500, 750, 1000"),
     ("fig15-two-leaders-fni", "Figure 15 (a-c): FNI, two opposite leaders at v = 0.05, t = 1, 100, 200"),
     ("fig15-two-leaders-mi", "Figure 15 (d-f): MI, same"),
@@ -136,12 +139,16 @@ for fig, v, t in [("fig05-pull-v001", 0.01, 1000), ("fig06-pull-v005", 0.05, 400
     if v == 0.05:
         ok1b = s["sni"]["mean"] < s["mi"]["mean"] < s["fni"]["mean"]
         ratio = s["mi"]["mean"] / s["sni"]["mean"]
+    else:
+        slow_ratio = s["mi"]["mean"] / s["sni"]["mean"]
 p("")
 p(
     f"FNI above SNI and MI in mean and max strain at both speeds: {verdict(ok1)}. "
     f"MI above SNI (and below FNI) at v = 0.05: {verdict(ok1b)} (MI / SNI mean strain = {ratio:.3f}). "
-    "The largest strain is always at the quad of the leader; MI is also above SNI at v = 0.01, "
-    "so the speed only makes the difference visible (the law is linear in the leader's motion)."
+    f"The largest strain is at the leader's quad in every case. At v = 0.01 (t = 1000) the MI / SNI "
+    f"ratio is {slow_ratio:.3f}: MI is {'above' if slow_ratio > 1 else 'not above'} SNI there too, so "
+    "the difference is not brought about by the higher speed (the law is linear in the leader's "
+    "motion; a higher speed scales the displacements)."
 )
 p("")
 p(f"Reproduce: {cmd('fig05-pull-v001-fni')} (and the other laws, and `fig06-*`); tests {test('fni_deforms_more_than_sni_and_mi')}, {test('at_v_005_mi_is_slightly_more_deformed_than_sni')}.")
@@ -184,9 +191,9 @@ p(
     f"The residual decreases for every law (a limit shape is approached): {verdict(dec_all)}. "
     f"Practically no change from 500 to 1000 at 21 x 21: {verdict(len(flat21) == 3)} "
     f"(holds for: {', '.join(flat21) or 'none'}); at 11 x 11 it holds for: {', '.join(flat11) or 'none'}. "
-    "The approach to the limit shape is the body catching up with the leader, and its time grows "
-    "with the lattice (roughly with the square of the side, as for diffusion): at 21 x 21 FNI is "
-    "still far from its limit at t = 1000."
+    "The approach to the limit shape is the body catching up with the leader, which takes longer "
+    "on a larger lattice and longer with FNI than with SNI or MI: at 21 x 21 no law has reached "
+    "its limit shape by t = 1000, at 11 x 11 SNI and MI have and FNI has not."
 )
 p("")
 p(f"Reproduce: {cmd('fig05-pull-v001-fni')}; tests {test('under_a_uniform_pull_the_shape_residual_decreases')}, {test('under_a_uniform_pull_the_deformation_hardly_changes_from_500_to_1000')} (ignored: disagrees).")
@@ -222,10 +229,12 @@ for size, stem in [(21, "fig11-translation"), (11, "n11-fig11-translation")]:
     ok3[size] = share[200] < 0.1 and share[700] > 2 * share[200] and share[1000] > share[700]
 p("")
 p(
-    f"At 21 x 21: {verdict(ok3[21])}; at 11 x 11: {verdict(ok3[11])}. By linearity the share does "
-    "not depend on the speed: the time at which the translation becomes *visible* does, because "
-    "the travel scales with `v`; the paper's remark that the critical time depends on the "
-    "velocity fits that reading."
+    f"At 21 x 21: {verdict(ok3[21])}; at 11 x 11: {verdict(ok3[11])}. This is the same process as "
+    "claim 2 seen from the far side: a lattice large enough for the top side to lag at t = 200 "
+    "is too large for the shape to settle by t = 500 (FNI), so no single size gives both "
+    "observations here. By linearity the share does not depend on the speed; the time at which "
+    "the translation becomes *visible* does, since the travel scales with `v`, which fits the "
+    "paper's remark that the critical time depends on the velocity."
 )
 p("")
 p(f"Reproduce: {cmd('fig11-translation')}; test {test('the_translation_is_small_before_a_critical_time')}.")
@@ -359,6 +368,7 @@ p("")
 p("| scene | t | whole: min turn | at | body: min turn | at | distance | concave vertices (body) | first fold |")
 p("|---|---|---|---|---|---|---|---|---|")
 near = {}
+body_at = {}
 for law in ["fni", "sni", "mi"]:
     doc = load(f"fig08-push-v001-{law}")
     leader = doc["leaders"][0]
@@ -366,6 +376,7 @@ for law in ["fni", "sni", "mi"]:
         m = doc["at"][t]
         w, b = m["convexity"], m["body_convexity"]
         dist = cheb(b["min_turn_at"], leader)
+        body_at[(law, t)] = (b["min_turn"], tuple(b["min_turn_at"]), dist)
         p(f"| `fig08-push-v001-{law}` | {t} | {w['min_turn']:.2f} | {tuple(w['min_turn_at'])} | {b['min_turn']:.2f} | {tuple(b['min_turn_at'])} | {dist} | {b['concave']} | {doc['summary']['first_fold_step']} |")
         if t == 1000:
             near[law] = (
@@ -376,16 +387,20 @@ for law in ["fni", "sni", "mi"]:
 p("")
 ok6f = near["fni"][0] and near["fni"][1]
 ok6s = not near["sni"][2]
+sni_turn, sni_at, sni_d = body_at[("sni", 1000)]
+fni5_turn, fni5_at, fni5_d = body_at[("fni", 500)]
 p(
     f"FNI concave within 3 cells of the pushed vertex at t = 1000 (whole and body): {verdict(ok6f)}. "
     f"SNI convex near the vertex: {verdict(ok6s)}. "
     "With the leader cell in the polygon every law loses convexity: a single pushed cell ends up "
     "inside the body (its quad folds at about the same step for all three laws, see the last "
-    "column), so the corner becomes re-entrant. With the leader skipped, SNI has a concave kink "
-    "two cells from the vertex, at `(18, 0)` and `(20, 2)`: under SNI the ring-1 cells do not "
-    "couple to the leader (it is their first neighbour), while ring 2 does, so ring 2 is pushed in "
-    "and ring 1 is left standing out. At t = 500 SNI's kink is deeper than anything FNI shows near "
-    "the vertex. What the paper saw as SNI staying convex is not what this model does."
+    "column), so the corner becomes re-entrant. With the leader skipped, SNI still turns "
+    f"{sni_turn:.1f} degrees at {sni_at}, {sni_d} cells from the vertex (and symmetrically across "
+    "the diagonal): under SNI the ring-1 cells do not couple to the leader (it is their first "
+    "neighbour, which SNI ignores), while ring 2 does, so ring 2 is pushed in and ring 1 is left "
+    f"standing out. At t = 500 FNI's body is still convex near the vertex (its most concave turn, "
+    f"{fni5_turn:.2f} degrees, is at {fni5_at}, {fni5_d} cells away) while SNI's is not. The "
+    "FNI dent the paper describes is there at t = 1000; SNI staying convex is not what this model does."
 )
 p("")
 p(f"Reproduce: {cmd('fig08-push-v001-sni')}; tests {test('pushing_makes_fni_lose_convexity_near_the_pushed_vertex')}, {test('pushing_leaves_sni_convex_near_the_pushed_vertex')} (ignored: disagrees).")
@@ -420,11 +435,12 @@ for law in ["fni", "mi"]:
 p("")
 ok7a = all(sp[("mi", t)] < sp[("fni", t)] for t in (100, 200))
 ok7b = mx[("mi", 200)] > mx[("fni", 200)]
+rel = max(abs(sp[("mi", t)] - sp[("fni", t)]) / sp[("fni", t)] for t in (100, 200))
 p(
-    f"MI more compact: {verdict(ok7a)} — the two bodies spread alike (within 1%), MI slightly more, "
-    f"and their mean strains and shape deviations are within a few percent. MI's leaders more "
-    f"sharply outdistanced: {verdict(ok7b)}. Whatever the panels show as compactness, it is not "
-    "in the size of the body by these measures."
+    f"MI more compact: {verdict(ok7a)} — the two bodies' spreads differ by at most {rel:.1%}; "
+    f"mean strains and shape deviations are close too. MI's leaders more sharply outdistanced: "
+    f"{verdict(ok7b)}. Whatever the paper's panels show as compactness is not in the size of the "
+    "body by these measures."
 )
 p("")
 p(f"Reproduce: {cmd('fig15-two-leaders-mi')}; tests {test('two_opposite_leaders_mi_keeps_a_more_compact_shape_than_fni')} (ignored: disagrees), {test('two_opposite_leaders_are_more_sharply_outdistanced_with_mi')}.")
@@ -454,8 +470,7 @@ p(
     "of units away and the strain is in the hundreds of thousands, but every quad keeps its "
     "orientation). Pushing a single vertex folds its own quad in every law once the leader has "
     "travelled past its neighbours: from then on, near the leader, the discrete swarm is no "
-    "longer a valid map of a continuum, which the continuum comparison of figures 9 and 10 "
-    "cannot show."
+    "longer a valid map of a continuum."
 )
 p("")
 

@@ -897,15 +897,19 @@ where
             if y1 <= y0 {
                 (y0, y1) = (y0 / 2.0, y1 * 2.0);
             }
+        } else if y1 - y0 < 1e-9 * y0.abs().max(y1.abs()).max(1.0) {
+            // A constant (or rounding-level) series: a span of at least 2 around it.
+            let half = (0.1 * y0.abs()).max(1.0);
+            (y0, y1) = (y0 - half, y1 + half);
         } else {
-            let pad = ((y1 - y0) * 0.05).max(1e-9 * y1.abs().max(1.0));
+            let pad = (y1 - y0) * 0.05;
             (y0, y1) = (y0 - pad, y1 + pad);
         }
         let mut builder = ChartBuilder::on(area);
         builder
             .caption(p.title, ("sans-serif", 16))
             .margin(8)
-            .x_label_area_size(26)
+            .x_label_area_size(36)
             .y_label_area_size(60);
         macro_rules! fill {
             ($chart:expr) => {{
@@ -914,6 +918,7 @@ where
                     .configure_mesh()
                     .x_desc("step")
                     .x_labels(5)
+                    .x_label_formatter(&|x| format!("{x:.0}"))
                     .y_labels(6)
                     .light_line_style(WHITE)
                     .draw()

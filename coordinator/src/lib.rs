@@ -247,7 +247,12 @@ fn print_summary(out: &mut dyn std::io::Write, o: &run::RunOutcome) -> Result<()
         format!("{} over {}", o.agents, o.transport)
     };
     writeln!(out, "agents:     {agents}")?;
-    writeln!(out, "wall time:  {:.3} s", o.wall.as_secs_f64())?;
+    writeln!(
+        out,
+        "wall time:  {:.3} s (stepping; start-up {:.3} s)",
+        o.wall.as_secs_f64(),
+        o.startup.as_secs_f64()
+    )?;
     writeln!(
         out,
         "throughput: {:.3e} cell updates/s",

@@ -74,7 +74,7 @@ pub fn open_service(node: &Node<ipc::Service>, name: &str) -> Result<ReplayServi
 /// A node for replay publishers and subscribers. It leaves signals alone: the caller decides
 /// what SIGINT and SIGTERM do.
 pub fn node(name: &str) -> Result<Node<ipc::Service>> {
-    set_log_level(LogLevel::Error);
+    set_log_level(LogLevel::Warn);
     let node_name = NodeName::new(name).map_err(|e| anyhow::anyhow!("node name {name}: {e:?}"))?;
     NodeBuilder::new()
         .name(&node_name)

@@ -312,6 +312,7 @@ fn write_resumed(
             agents: 0,
             transport: "inline",
             wall,
+            startup: std::time::Duration::ZERO,
             compute_ns: sim.compute_ns - compute_before,
             wait_ns: 0,
             write,

@@ -74,6 +74,8 @@ pub struct RunOutcome {
     pub transport: &'static str,
     /// Wall time of the stepping, from the first command to the last configuration.
     pub wall: Duration,
+    /// Start-up before the first step: spawning agents, the shared-memory handshake.
+    pub startup: Duration,
     /// Summed over agents: computing, nanoseconds.
     pub compute_ns: u64,
     /// Summed over agents: waiting for halos, nanoseconds.
@@ -391,6 +393,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         out: out.clone(),
         log_bytes: 0,
         stopped: None,
+        startup: Duration::ZERO,
         latencies_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
         intervals_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
     };
@@ -419,7 +422,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             &mut outcome,
         )?,
     };
-    outcome.wall = started.elapsed();
+    outcome.wall = started.elapsed().saturating_sub(outcome.startup);
     bar.finish_and_clear();
     if let Some(rec) = recording {
         let (bytes, write) = rec.finish().context("finishing the log")?;
@@ -583,17 +586,27 @@ fn run_agents(
     };
     let mut source = |m: u64| source.displacements(m);
     let ghosts_wanted = config.record.ghosts;
-    let mut last_done = Instant::now();
+    let run_started = Instant::now();
+    let mut last_done = run_started;
     let mut positions = Vec::new();
     let mut sink = |report: &StepReport, asm: Option<&Assembler>| -> Result<(), String> {
         outcome.compute_ns += report.compute_ns.iter().sum::<u64>();
         outcome.wait_ns += report.wait_ns.iter().sum::<u64>();
         outcome.steps_done = report.step;
         outcome.latencies_ns.push(report.latency_ns);
-        outcome
-            .intervals_ns
-            .push(last_done.elapsed().as_nanos() as u64);
-        last_done = Instant::now();
+        let now = Instant::now();
+        if outcome.intervals_ns.is_empty() {
+            // Stepping started when the first command left: start-up (spawning the agents,
+            // the handshake) is not part of the run's wall time.
+            let began = now - Duration::from_nanos(report.latency_ns);
+            outcome.startup = began.saturating_duration_since(run_started);
+            outcome.intervals_ns.push(report.latency_ns);
+        } else {
+            outcome
+                .intervals_ns
+                .push(now.duration_since(last_done).as_nanos() as u64);
+        }
+        last_done = now;
         bar.set_position(report.step);
         if let (Some(rec), Some(asm)) = (recording.as_deref_mut(), asm) {
             asm.positions_into(&report.ds, &mut positions);

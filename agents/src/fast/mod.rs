@@ -66,8 +66,8 @@ pub struct RingField {
     grid: Grid,
     /// Interleaved `x, y` per location, on 64-byte lines (see [`RingField::data`]).
     buf: Vec<Line>,
-    /// A ring's targets before they are stored.
-    scratch: Vec<f64>,
+    /// A ring's targets before they are stored (rings that cannot be stored run by run).
+    scratch: Vec<Line>,
     coeffs: [f64; 2],
     run: RunFn,
     /// Primary locations of ring 0, when stored.
@@ -94,8 +94,8 @@ impl RingField {
             Vec::new()
         };
         RingField {
-            buf: vec![Line([0.0; 8]); (2 * plan.locations).div_ceil(8)],
-            scratch: vec![0.0; 2 * plan.scratch],
+            buf: lines(2 * plan.locations),
+            scratch: lines(2 * plan.scratch),
             plan,
             grid: *grid,
             coeffs: [c.c1, c.c2],
@@ -124,8 +124,8 @@ impl RingField {
             "ring {r} is not computed by this field"
         );
         let in_place = self.plan.in_place[r];
-        let base = as_f64_mut(&mut self.buf).as_mut_ptr();
-        let scratch = self.scratch.as_mut_ptr();
+        let base = padded_ptr(&mut self.buf);
+        let scratch = padded_ptr(&mut self.scratch);
         let plan = &self.plan;
         let slots = plan.slots;
         let runs = &plan.runs[plan.run_start[r] as usize..plan.run_start[r + 1] as usize];
@@ -158,7 +158,7 @@ impl RingField {
                     2 * run.scratch as usize,
                     2 * run.len as usize,
                 );
-                buf[out..out + len].copy_from_slice(&self.scratch[at..at + len]);
+                buf[out..out + len].copy_from_slice(&as_f64(&self.scratch)[at..at + len]);
             }
         }
         copy(buf, &plan.seams, &plan.seam_start, r);
@@ -259,7 +259,7 @@ impl RingField {
         };
         for wave in 0..=last + g + tail * 2 * g {
             for (k, &d) in ds.iter().enumerate() {
-                let Some(r) = wave.checked_sub(g * k) else {
+                let Some(r) = wave.checked_sub(2 * g * k) else {
                     break;
                 };
                 if r > last + g {
@@ -287,24 +287,44 @@ impl RingField {
     }
 }
 
-/// Eight `f64`s on a 64-byte boundary: the field's storage unit, so that runs starting on a
-/// column that is a multiple of 4 load and store whole cache lines.
+/// Eight `f64`s on a 64-byte boundary: the storage unit of fields and scratch, so that the
+/// kernel's vectors of 4 cells are whole cache lines.
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(64))]
 struct Line([f64; 8]);
 
-/// The lines as `f64`s: location `l` holds `x` at `2 l` and `y` at `2 l + 1`.
+/// Lines of padding before and after a field's values: the AVX-512 kernel reads whole vectors
+/// up to 3 lines beyond a run's cells (never storing there).
+const PAD: usize = 4;
+
+/// Zeroed storage for `values` `f64`s, padded.
+fn lines(values: usize) -> Vec<Line> {
+    vec![Line([0.0; 8]); values.div_ceil(8) + 2 * PAD]
+}
+
+/// The values (without padding) as `f64`s: location `l` holds `x` at `2 l` and `y` at `2 l + 1`.
 #[inline]
 fn as_f64(lines: &[Line]) -> &[f64] {
+    let inner = &lines[PAD..lines.len() - PAD];
     // SAFETY: `Line` is `repr(C)` around `[f64; 8]` (size 64, no padding), so the lines are one
     // contiguous run of `8 * len` initialised `f64`s.
-    unsafe { std::slice::from_raw_parts(lines.as_ptr().cast(), 8 * lines.len()) }
+    unsafe { std::slice::from_raw_parts(inner.as_ptr().cast(), 8 * inner.len()) }
 }
 
 #[inline]
 fn as_f64_mut(lines: &mut [Line]) -> &mut [f64] {
+    let len = lines.len();
+    let inner = &mut lines[PAD..len - PAD];
     // SAFETY: as in `as_f64`, borrowed uniquely.
-    unsafe { std::slice::from_raw_parts_mut(lines.as_mut_ptr().cast(), 8 * lines.len()) }
+    unsafe { std::slice::from_raw_parts_mut(inner.as_mut_ptr().cast(), 8 * inner.len()) }
+}
+
+/// A pointer to the first value that may also reach into the padding on either side (it is
+/// derived from the whole allocation).
+#[inline]
+fn padded_ptr(lines: &mut [Line]) -> *mut f64 {
+    // SAFETY: `PAD` lines lie before the values in the same allocation.
+    unsafe { lines.as_mut_ptr().cast::<f64>().add(8 * PAD) }
 }
 
 /// Applies the copies `[dst, src]` of ring `r`.

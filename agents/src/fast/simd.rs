@@ -6,7 +6,7 @@
 //! Vectorising across cells never reorders a lane's sums, and there are no fused multiply-adds,
 //! so every variant gives the reference path's bits.
 //!
-//! Variants: AVX-512 through `std::arch` (masked tails, four vectors in flight), chosen at run
+//! Variants: AVX-512 through `std::arch` (aligned vectors, masked ends), chosen at run
 //! time when the CPU has it, and a portable version the compiler vectorises for whatever the
 //! build targets (also compiled with AVX2 enabled, used when the CPU has AVX2 but not AVX-512).
 
@@ -85,6 +85,8 @@ fn combine<const F: usize, const S: usize>(s1: f64, s2: f64, c: [f64; 2]) -> f64
         s1 * c[0] + s2 * c[1]
     }
 }
+
+use crate::law::{FIRST_OFFSETS, SECOND_OFFSETS};
 
 /// Lanes per chunk of the portable kernel: wide enough for the compiler to use full vectors.
 const LANES: usize = 8;
@@ -165,6 +167,40 @@ unsafe fn avx2<const F: usize, const S: usize>(
     unsafe { portable_body::<F, S>(out, ins, n, c) }
 }
 
+/// Neighbour offsets `(di, dj)` of the `F + S` slots, in summation order.
+const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isize)] {
+    const BOTH: [(isize, isize); 24] = {
+        let mut all = [(0, 0); 24];
+        let mut k = 0;
+        while k < 24 {
+            all[k] = if k < 8 {
+                FIRST_OFFSETS[k]
+            } else {
+                SECOND_OFFSETS[k - 8]
+            };
+            k += 1;
+        }
+        all
+    };
+    if S == 0 {
+        &FIRST_OFFSETS
+    } else if F == 0 {
+        &SECOND_OFFSETS
+    } else {
+        &BOTH
+    }
+}
+
+/// The AVX-512 kernel. Each storage row is placed so that equal columns share their 64-byte
+/// alignment across rows (see `plan`), so the kernel walks whole aligned vectors of 4 cells
+/// (the first and last masked) and reads every neighbour row as aligned vectors `B` (this
+/// one) and `C` (the next). A slot `di = 0` is `B`; `di > 0` is `B` shifted by `di` cells
+/// with `valignq` from `C`; `di < 0` is an unaligned load. Unaligned loads cross a cache line
+/// and cost two, shifts compete with the adds for a port: right neighbours shifted and left
+/// ones loaded roughly balances the two. Each lane still adds its slots in order.
+///
+/// The row vectors read up to 3 lines beyond a row's needed cells: the field and scratch are
+/// padded by that much, and only the run's own lanes are ever stored.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn avx512<const F: usize, const S: usize>(
@@ -175,6 +211,14 @@ unsafe fn avx512<const F: usize, const S: usize>(
 ) {
     use std::arch::x86_64::*;
     assert_eq!(ins.len(), F + S);
+    let slots = slot_offsets::<F, S>();
+    let g: isize = if S == 0 { 1 } else { 2 };
+    let nrows = (2 * g + 1) as usize;
+    // Each row's pointer at the run's own column (di = 0), from any slot of that row.
+    let mut rows = [std::ptr::null::<f64>(); 5];
+    for (k, &(di, dj)) in slots.iter().enumerate() {
+        rows[(dj + g) as usize] = ins[k].wrapping_offset(-2 * di);
+    }
     let c1 = _mm512_set1_pd(c[0]);
     let c2 = _mm512_set1_pd(c[1]);
     let comb = |s1: __m512d, s2: __m512d| {
@@ -186,62 +230,65 @@ unsafe fn avx512<const F: usize, const S: usize>(
             _mm512_add_pd(_mm512_mul_pd(s1, c1), _mm512_mul_pd(s2, c2))
         }
     };
-    let block = |p: *const f64, mask: __mmask8| {
-        // SAFETY: masked lanes are neither read nor faulted on; the rest is within range.
-        unsafe { _mm512_maskz_loadu_pd(mask, p) }
+    let n = n as isize;
+    let mask = |t: isize| -> __mmask8 {
+        let (lo, hi) = ((-t).clamp(0, 8), (n - t).clamp(0, 8));
+        ((0xffu16 << lo) & !(0xffu16 << hi)) as __mmask8
     };
-    let mut i = 0;
-    let mut pending: Option<(usize, [__m512d; 4])> = None;
-    // SAFETY (all loads and stores below): within the caller's `n` values of each row.
+    let shift = |di: isize, b: __m512d, c: __m512d| {
+        let (b, c) = (_mm512_castpd_si512(b), _mm512_castpd_si512(c));
+        _mm512_castsi512_pd(if di == 1 {
+            _mm512_alignr_epi64::<2>(c, b)
+        } else {
+            _mm512_alignr_epi64::<4>(c, b)
+        })
+    };
+    // SAFETY (all loads and stores below): the caller's ranges, widened to whole vectors
+    // within the padding the plan guarantees; stores are masked to the run.
     unsafe {
-        while i + 32 <= n {
-            let mut s1 = [_mm512_setzero_pd(); 4];
-            let mut s2 = [_mm512_setzero_pd(); 4];
-            for &p in &ins[..F] {
-                let p = p.add(i);
-                for (v, s) in s1.iter_mut().enumerate() {
-                    *s = _mm512_add_pd(*s, _mm512_loadu_pd(p.add(8 * v)));
-                }
+        let load = |r: usize, t: isize| _mm512_loadu_pd(rows[r].offset(t));
+        // Two vectors at `t` and `t + 8` from row vectors `b` (at `t`), `m` and `e`.
+        let pair = |b: &[__m512d; 5], m: &[__m512d; 5], e: &[__m512d; 5], t: isize| {
+            let (mut s1, mut s2) = ([_mm512_setzero_pd(); 2], [_mm512_setzero_pd(); 2]);
+            for (k, &(di, dj)) in slots.iter().enumerate() {
+                let r = (dj + g) as usize;
+                let v = match di {
+                    0 => [b[r], m[r]],
+                    1 | 2 => [shift(di, b[r], m[r]), shift(di, m[r], e[r])],
+                    _ => [load(r, t + 2 * di), load(r, t + 8 + 2 * di)],
+                };
+                let s = if k < F { &mut s1 } else { &mut s2 };
+                s[0] = _mm512_add_pd(s[0], v[0]);
+                s[1] = _mm512_add_pd(s[1], v[1]);
             }
-            for &p in &ins[F..] {
-                let p = p.add(i);
-                for (v, s) in s2.iter_mut().enumerate() {
-                    *s = _mm512_add_pd(*s, _mm512_loadu_pd(p.add(8 * v)));
-                }
-            }
-            let t = [0, 1, 2, 3].map(|v| comb(s1[v], s2[v]));
-            if let Some((at, p)) = pending.replace((i, t)) {
-                for (v, x) in p.iter().enumerate() {
-                    _mm512_storeu_pd(out.add(at + 8 * v), *x);
-                }
-            }
-            i += 32;
+            [comb(s1[0], s2[0]), comb(s1[1], s2[1])]
+        };
+        // Start on the line holding `out`, so every vector below is aligned.
+        let mut t = -((((out as usize) >> 3) & 7) as isize);
+        let mut b = [_mm512_setzero_pd(); 5];
+        for (r, v) in b.iter_mut().enumerate().take(nrows) {
+            *v = load(r, t);
         }
-        // The last (up to 4) vectors, the final one masked: all computed before any store.
-        let mut tail = [(0usize, 0 as __mmask8, _mm512_setzero_pd()); 4];
-        let mut count = 0;
-        while i < n {
-            let left = n - i;
-            let mask: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
-            let mut s1 = _mm512_setzero_pd();
-            let mut s2 = _mm512_setzero_pd();
-            for &p in &ins[..F] {
-                s1 = _mm512_add_pd(s1, block(p.add(i), mask));
+        let mut pending: [(isize, __m512d); 2] = [(0, _mm512_setzero_pd()); 2];
+        let mut held = 0;
+        while t < n {
+            let (mut m, mut e) = ([_mm512_setzero_pd(); 5], [_mm512_setzero_pd(); 5]);
+            for r in 0..nrows {
+                m[r] = load(r, t + 8);
+                e[r] = load(r, t + 16);
             }
-            for &p in &ins[F..] {
-                s2 = _mm512_add_pd(s2, block(p.add(i), mask));
+            let v = pair(&b, &m, &e, t);
+            // Store the previous pair only now: these two vectors read its cells' old values.
+            for &(at, x) in &pending[..held] {
+                _mm512_mask_storeu_pd(out.offset(at), mask(at), x);
             }
-            tail[count] = (i, mask, comb(s1, s2));
-            count += 1;
-            i += 8;
+            pending = [(t, v[0]), (t + 8, v[1])];
+            held = if t + 8 < n { 2 } else { 1 };
+            b = e;
+            t += 16;
         }
-        if let Some((at, p)) = pending {
-            for (v, x) in p.iter().enumerate() {
-                _mm512_storeu_pd(out.add(at + 8 * v), *x);
-            }
-        }
-        for &(at, mask, x) in &tail[..count] {
-            _mm512_mask_storeu_pd(out.add(at), mask, x);
+        for &(at, x) in &pending[..held] {
+            _mm512_mask_storeu_pd(out.offset(at), mask(at), x);
         }
     }
 }
