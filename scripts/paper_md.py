@@ -108,7 +108,7 @@ for stem, caption in figures:
     p("")
 p("Measurements over time (`swarm analyze LOG --plot`):")
 p("")
-for stem in ["fig14-stop-at-500", "fig08-push-v001-fni"]:
+for stem in ["fig14-stop-at-500"]:
     p(f"![{stem} measurements](figures/{stem}-analysis.png)")
     p("")
 

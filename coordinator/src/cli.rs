@@ -66,6 +66,10 @@ pub enum Command {
         /// Compression level (0 = the library's default; zstd 1..=22, lz4 0..=16).
         #[arg(long, default_value_t = 0)]
         compression_level: u32,
+        /// Who writes the log: a `swarm-recorder` process (writing overlaps computing) or the
+        /// coordinator itself.
+        #[arg(long, value_enum, default_value_t = crate::run::RecorderKind::Process)]
+        recorder: crate::run::RecorderKind,
         /// The iceoryx2 service live leader sets (`motion = { kind = "live" }`) listen on.
         #[arg(long, default_value = swarm_agents::live::DEFAULT_SERVICE)]
         live_service: String,

@@ -50,6 +50,7 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
             window,
             compression,
             compression_level,
+            recorder,
             live_service,
             live_timeout,
         } => {
@@ -79,6 +80,7 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
                 },
                 progress: std::io::stderr().is_terminal(),
                 compression_level,
+                recorder,
                 live_service,
                 live_timeout: std::time::Duration::from_secs_f64(live_timeout),
             };
@@ -261,10 +263,11 @@ fn print_summary(out: &mut dyn std::io::Write, o: &run::RunOutcome) -> Result<()
     let ms = |ns: u64| ns as f64 / 1e6;
     writeln!(
         out,
-        "time:       compute {:.1} ms, halo waits {:.1} ms (summed over agents), recording {:.1} ms",
+        "time:       compute {:.1} ms, halo waits {:.1} ms (summed over agents), handing to the recorder {:.1} ms, of which back-pressure {:.1} ms",
         ms(o.compute_ns),
         ms(o.wait_ns),
-        o.write.as_secs_f64() * 1e3
+        o.write.as_secs_f64() * 1e3,
+        o.backpressure.as_secs_f64() * 1e3
     )?;
     let us = |ns: Option<u64>| ns.map_or("-".to_string(), |v| format!("{:.1}", v as f64 / 1e3));
     for (what, v) in [

@@ -13,8 +13,10 @@
 //! nothing for [`STALL_LIMIT`] is considered stuck: while its buffer stays full it misses
 //! samples (counted in the summary) and the others go on. Subscribers and the replay may start
 //! in any order ([`open_service`] creates the service if it is not there yet); iceoryx2
-//! connects ports lazily, so `--wait-subscribers N` holds the first step until `N` subscribers
-//! exist. Samples delivered before the replay ends stay readable afterwards.
+//! connects ports lazily (a subscriber attaches to a publisher inside its next `receive()`, and
+//! until then at most [`BUFFER`] samples wait for it), so `--wait-subscribers N` holds the first
+//! step until `N` subscribers exist, plus [`ATTACH_GRACE`] for them to attach. Samples delivered
+//! to an attached subscriber stay readable after the replay ends.
 
 use crate::run::stop_flag;
 use anyhow::{Context, Result, bail};
@@ -39,6 +41,8 @@ pub const MAX_SUBSCRIBERS: usize = 8;
 pub const BUFFER: usize = 16;
 /// A subscriber whose buffer stays full this long is considered stuck.
 pub const STALL_LIMIT: Duration = Duration::from_secs(10);
+/// Time the subscribers waited for get to attach before the first step.
+pub const ATTACH_GRACE: Duration = Duration::from_millis(200);
 /// How long a pause sleeps at most before it looks at the stop flag again.
 const SLICE: Duration = Duration::from_millis(50);
 
@@ -74,7 +78,7 @@ pub fn open_service(node: &Node<ipc::Service>, name: &str) -> Result<ReplayServi
 /// A node for replay publishers and subscribers. It leaves signals alone: the caller decides
 /// what SIGINT and SIGTERM do.
 pub fn node(name: &str) -> Result<Node<ipc::Service>> {
-    set_log_level(LogLevel::Warn);
+    set_log_level(LogLevel::Error);
     let node_name = NodeName::new(name).map_err(|e| anyhow::anyhow!("node name {name}: {e:?}"))?;
     NodeBuilder::new()
         .name(&node_name)
@@ -149,15 +153,16 @@ pub fn replay(req: &ReplayRequest, out: &mut dyn Write) -> Result<ReplayOutcome>
             }
         );
     }
-    let period = if req.max {
+    let rate = if req.max {
         None
     } else {
         let rate = req.rate.unwrap_or(1e9 / header.step_ns as f64);
         if !(rate.is_finite() && rate > 0.0) {
             bail!("--rate must be a positive number of steps per second, not {rate}");
         }
-        Some(Duration::from_secs_f64(1.0 / rate))
+        Some(rate)
     };
+    let period = rate.map(|r| Duration::from_secs_f64(1.0 / r));
     let name = req.service.clone().unwrap_or_else(|| default_service(log));
     let stop = stop_flag()?;
 
@@ -194,8 +199,8 @@ pub fn replay(req: &ReplayRequest, out: &mut dyn Write) -> Result<ReplayOutcome>
         .create()
         .map_err(|e| anyhow::anyhow!("creating the publisher on {name}: {e:?}"))?;
 
-    let pace = match period {
-        Some(p) => format!("{:.6} steps/s", 1.0 / p.as_secs_f64()),
+    let pace = match rate {
+        Some(r) => format!("{r} steps/s"),
         None => "as fast as subscribers take them".into(),
     };
     writeln!(
@@ -213,10 +218,13 @@ pub fn replay(req: &ReplayRequest, out: &mut dyn Write) -> Result<ReplayOutcome>
             }
             std::thread::sleep(Duration::from_millis(5));
         }
+        publisher
+            .update_connections()
+            .map_err(|e| anyhow::anyhow!("connecting to the subscribers of {name}: {e:?}"))?;
+        // A subscriber attaches to the publisher inside its next `receive()`; until then a full
+        // buffer cannot be waited on (iceoryx2 drops rather than deadlock), so give it time.
+        sleep_until(Instant::now() + ATTACH_GRACE, &stop);
     }
-    publisher
-        .update_connections()
-        .map_err(|e| anyhow::anyhow!("connecting to the subscribers of {name}: {e:?}"))?;
 
     let started = Instant::now();
     let mut next = Instant::now();

@@ -313,6 +313,7 @@ fn write_resumed(
             transport: "inline",
             wall,
             startup: std::time::Duration::ZERO,
+            backpressure: std::time::Duration::ZERO,
             compute_ns: sim.compute_ns - compute_before,
             wait_ns: 0,
             write,

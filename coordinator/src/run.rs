@@ -28,6 +28,15 @@ pub enum TransportKind {
     Inline,
 }
 
+/// Who writes the log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RecorderKind {
+    /// A `swarm-recorder` process, so writing overlaps the computation.
+    Process,
+    /// The coordinator itself.
+    Inline,
+}
+
 /// Everything `swarm run` was asked for.
 #[derive(Debug, Clone)]
 pub struct RunRequest {
@@ -51,6 +60,8 @@ pub struct RunRequest {
     pub compression_level: u32,
     /// Show a progress bar on stderr (when it is a terminal).
     pub progress: bool,
+    /// Who writes the log.
+    pub recorder: RecorderKind,
     /// The live service for `motion = { kind = "live" }` leader sets.
     pub live_service: String,
     /// How long to wait for a live displacement before the run stops.
@@ -76,6 +87,8 @@ pub struct RunOutcome {
     pub wall: Duration,
     /// Start-up before the first step: spawning agents, the shared-memory handshake.
     pub startup: Duration,
+    /// Time the coordinator waited for the recorder process to catch up.
+    pub backpressure: Duration,
     /// Summed over agents: computing, nanoseconds.
     pub compute_ns: u64,
     /// Summed over agents: waiting for halos, nanoseconds.
@@ -166,20 +179,31 @@ pub fn log_header(config: &RunConfig, steps: u64) -> LogHeader {
 
 /// The recording side of a run: the log writer and what it needs to checkpoint.
 pub struct Recording {
-    writer: LogWriter,
+    backend: Backend,
     write_time: Duration,
 }
 
+/// Where the log is written: by this process, or by a `swarm-recorder` process.
+enum Backend {
+    Inline(LogWriter),
+    Process(swarm_recorder::process::RecorderProcess),
+}
+
+/// A recorder process writes a state checkpoint every this many steps (and at the last).
+pub const CHECKPOINT_EVERY: u64 = 16;
+
 impl std::fmt::Debug for Recording {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Recording")
-            .field("path", &self.writer.path())
-            .finish()
+        let what = match &self.backend {
+            Backend::Inline(w) => format!("inline {}", w.path().display()),
+            Backend::Process(p) => format!("{p:?}"),
+        };
+        f.debug_struct("Recording").field("backend", &what).finish()
     }
 }
 
 impl Recording {
-    /// Creates the log and writes `C(0)`.
+    /// Creates the log in this process and writes `C(0)`.
     pub fn create(
         path: &Path,
         header: &LogHeader,
@@ -200,23 +224,39 @@ impl Recording {
         opts: &WriterOptions,
         initial: &Engine,
     ) -> Result<Recording> {
-        let mut writer = LogWriter::create(path, header, opts)
+        let writer = LogWriter::create(path, header, opts)
             .with_context(|| format!("creating the log {}", path.display()))?;
-        writer.write_configuration(0, &initial.positions())?;
-        writer.write_step_info(&StepInfo {
+        let mut rec = Recording::from_writer(writer);
+        rec.initial(header, initial)?;
+        Ok(rec)
+    }
+
+    /// Starts a `swarm-recorder` process for the log and hands it `C(0)`.
+    pub fn spawn_process(
+        opts: &swarm_recorder::process::RecorderOptions,
+        initial: &Engine,
+    ) -> Result<Recording> {
+        let p = swarm_recorder::process::RecorderProcess::spawn(opts)
+            .with_context(|| format!("starting the recorder for {}", opts.out.display()))?;
+        let mut rec = Recording {
+            backend: Backend::Process(p),
+            write_time: Duration::ZERO,
+        };
+        rec.initial(&opts.header, initial)?;
+        Ok(rec)
+    }
+
+    fn initial(&mut self, header: &LogHeader, initial: &Engine) -> Result<()> {
+        let report = StepReport {
             step: 0,
-            leader_displacements: initial.leader_displacements(),
+            ds: initial.leader_displacements(),
             compute_ns: vec![],
             wait_ns: vec![],
-        })?;
-        if header.record_ghosts {
-            writer.write_ghosts(0, &initial.ghost_positions())?;
-        }
-        writer.write_state(&initial.state())?;
-        writer.end_step(0)?;
-        Ok(Recording {
-            writer,
-            write_time: Duration::ZERO,
+            latency_ns: 0,
+        };
+        let ghosts = header.record_ghosts.then(|| initial.ghost_positions());
+        self.step(true, &report, &initial.positions(), ghosts, &mut || {
+            initial.state()
         })
     }
 
@@ -224,13 +264,22 @@ impl Recording {
     /// resume` copies the recorded steps first); [`Recording::step`] writes the next ones.
     pub fn from_writer(writer: LogWriter) -> Recording {
         Recording {
-            writer,
+            backend: Backend::Inline(writer),
             write_time: Duration::ZERO,
         }
     }
 
+    /// Time the coordinator waited for a recorder process to catch up (back-pressure).
+    pub fn backpressure(&self) -> Duration {
+        match &self.backend {
+            Backend::Inline(_) => Duration::ZERO,
+            Backend::Process(p) => p.backpressure,
+        }
+    }
+
     /// Records one completed step. `state` is asked for only when a checkpoint is due (the
-    /// chunk is about to close, or this is the `last` step of the run).
+    /// chunk is about to close, every [`CHECKPOINT_EVERY`] steps for a recorder process, or
+    /// this is the `last` step of the run).
     pub fn step(
         &mut self,
         last: bool,
@@ -241,20 +290,35 @@ impl Recording {
     ) -> Result<()> {
         let t = Instant::now();
         let m = report.step;
-        self.writer.write_configuration(m, positions)?;
-        self.writer.write_step_info(&StepInfo {
+        let info = StepInfo {
             step: m,
             leader_displacements: report.ds.clone(),
             compute_ns: report.compute_ns.clone(),
             wait_ns: report.wait_ns.clone(),
-        })?;
-        if let Some(g) = ghosts {
-            self.writer.write_ghosts(m, &g)?;
+        };
+        match &mut self.backend {
+            Backend::Inline(w) => {
+                w.write_configuration(m, positions)?;
+                w.write_step_info(&info)?;
+                if let Some(g) = ghosts {
+                    w.write_ghosts(m, &g)?;
+                }
+                if last || w.chunk_due(m) {
+                    w.write_state(&state())?;
+                }
+                w.end_step(m)?;
+            }
+            Backend::Process(p) => {
+                p.configuration(positions, &info)?;
+                if let Some(g) = ghosts {
+                    p.ghosts(m, &g)?;
+                }
+                if last || m % CHECKPOINT_EVERY == 0 {
+                    p.state(&state())?;
+                }
+                p.end_step(m)?;
+            }
         }
-        if last || self.writer.chunk_due(m) {
-            self.writer.write_state(&state())?;
-        }
-        self.writer.end_step(m)?;
         self.write_time += t.elapsed();
         Ok(())
     }
@@ -267,16 +331,21 @@ impl Recording {
         ring: usize,
         positions: &[f64],
     ) -> Result<()> {
-        self.writer
-            .write_virtual(step, set as u32, ring as u32, positions)?;
+        match &mut self.backend {
+            Backend::Inline(w) => w.write_virtual(step, set as u32, ring as u32, positions)?,
+            Backend::Process(p) => p.virtual_config(step, set as u32, ring as u32, positions)?,
+        }
         Ok(())
     }
 
-    /// Writes the summary.
+    /// Writes the summary; returns the log's size and the time spent recording here.
     pub fn finish(self) -> Result<(u64, Duration)> {
         let t = Instant::now();
-        let summary = self.writer.finish()?;
-        Ok((summary.bytes, self.write_time + t.elapsed()))
+        let bytes = match self.backend {
+            Backend::Inline(w) => w.finish()?.bytes,
+            Backend::Process(p) => p.finish()?,
+        };
+        Ok((bytes, self.write_time + t.elapsed()))
     }
 }
 
@@ -356,6 +425,25 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         .then(|| req.out.clone().unwrap_or_else(|| default_out(&req.scene)));
     let engine = Engine::new(scenario).context("building the engine")?;
     let mut recording = match &out {
+        Some(path) if req.recorder == RecorderKind::Process => {
+            let virtual_per_step = if config.record.virtual_configs {
+                (0..engine.sets())
+                    .map(|a| engine.rings(a).max_ring() + 1)
+                    .sum()
+            } else {
+                0
+            };
+            let opts = swarm_recorder::process::RecorderOptions {
+                exe: crate::shm_run::sibling_exe("swarm-recorder")?,
+                prefix: swarm_agents::shm::unique_prefix("rec"),
+                out: path.clone(),
+                header: log_header(&config, steps),
+                compression: req.compression,
+                compression_level: req.compression_level,
+                virtual_per_step,
+            };
+            Some(Recording::spawn_process(&opts, &engine)?)
+        }
         Some(path) => Some(Recording::create_with(
             path,
             &log_header(&config, steps),
@@ -394,6 +482,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         log_bytes: 0,
         stopped: None,
         startup: Duration::ZERO,
+        backpressure: Duration::ZERO,
         latencies_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
         intervals_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
     };
@@ -425,6 +514,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
     outcome.wall = started.elapsed().saturating_sub(outcome.startup);
     bar.finish_and_clear();
     if let Some(rec) = recording {
+        outcome.backpressure = rec.backpressure();
         let (bytes, write) = rec.finish().context("finishing the log")?;
         outcome.log_bytes = bytes;
         outcome.write = write;

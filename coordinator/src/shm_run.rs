@@ -10,15 +10,20 @@ use swarm_agents::transport::{DriveError, DriveOptions, StepSink, StepSource, dr
 
 /// The `swarm-agent` executable: next to this one (or one level up, for test binaries).
 pub fn agent_exe() -> Result<PathBuf> {
+    sibling_exe("swarm-agent")
+}
+
+/// A workspace executable next to this one (or one level up, for test binaries).
+pub fn sibling_exe(name: &str) -> Result<PathBuf> {
     let me = std::env::current_exe().context("locating this executable")?;
     let dir = me.parent().context("locating this executable's folder")?;
-    for candidate in [dir.join("swarm-agent"), dir.join("..").join("swarm-agent")] {
+    for candidate in [dir.join(name), dir.join("..").join(name)] {
         if candidate.is_file() {
             return Ok(candidate);
         }
     }
     anyhow::bail!(
-        "swarm-agent was not found next to {} (build the workspace: cargo build --release)",
+        "{name} was not found next to {} (build the workspace: cargo build --release)",
         me.display()
     )
 }

@@ -6,6 +6,14 @@ use std::path::PathBuf;
 /// Anything that can go wrong while writing or reading a swarm log.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
+    /// The recorder process, or the link to it, failed.
+    #[error("{context}: {message}")]
+    Process {
+        /// What was being done.
+        context: String,
+        /// What went wrong.
+        message: String,
+    },
     /// The operating system refused a file operation.
     #[error("{}: cannot {what}: {source}", .path.display())]
     Io {

@@ -16,7 +16,7 @@ pub const SCENE_MEDIA_TYPE: &str = "application/toml";
 pub const FORMAT: &str = "swarm.log.v1";
 
 /// What a log records: the scene, the program and the run parameters.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct LogHeader {
     /// The scene's name.
     pub scene_name: String,

@@ -101,6 +101,7 @@
 mod codec;
 mod error;
 mod header;
+pub mod process;
 mod reader;
 mod writer;
 

@@ -13,7 +13,7 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use swarm_agents::Engine;
+use swarm_agents::{Engine, SweepPath};
 use swarm_coordinator::analyze::{Analyzer, Index, Measures, Summary};
 use swarm_coordinator::scene::{Limits, parse_str};
 use swarm_tests::{Scratch, swarm};
@@ -46,7 +46,9 @@ impl Run {
     }
 }
 
-/// Runs `scene` on the engine, measuring every step and keeping those in `keep`.
+/// Runs `scene` on the engine's reference path (the executable statement of MODEL.md, so the
+/// claims are tested on the model itself, whatever the fast paths do), measuring every step and
+/// keeping those in `keep`.
 fn simulate(scene: &str, keep: &[u64]) -> Run {
     let config = parse_str(
         scene,
@@ -61,7 +63,7 @@ fn simulate(scene: &str, keep: &[u64]) -> Run {
         .iter()
         .flat_map(|l| l.cells.iter().map(|&(i, j)| (i as usize, j as usize)))
         .collect();
-    let mut engine = Engine::new(&config.scenario).expect("engine");
+    let mut engine = Engine::with_path(&config.scenario, SweepPath::Reference).expect("engine");
     let mut analyzer = Analyzer::new(n, &leaders);
     let mut at = BTreeMap::new();
     let mut positions = Vec::new();
@@ -360,7 +362,8 @@ fn two_opposite_leaders_are_more_sharply_outdistanced_with_mi() {
 }
 
 /// `swarm run` then `swarm analyze --json` gives the library's measurements of the engine's
-/// configurations; the table and the plot are written too.
+/// configurations (every path of the engine gives the same bits, so the reference path's
+/// measurements are the log's byte for byte); the table and the plot are written too.
 #[test]
 fn swarm_analyze_measures_a_recorded_run() {
     let dir = Scratch::new("paper-analyze");

@@ -69,7 +69,8 @@ pub struct RingField {
     /// A ring's targets before they are stored (rings that cannot be stored run by run).
     scratch: Vec<Line>,
     coeffs: [f64; 2],
-    run: RunFn,
+    /// The kernel for runs of the upright and of the transposed storage.
+    run: [RunFn; 2],
     /// Primary locations of ring 0, when stored.
     ring0: Vec<u32>,
 }
@@ -78,11 +79,11 @@ impl RingField {
     /// The field of `rings` under `law` computing rings `lo.max(1)..hi`, at zero displacement.
     pub fn new(grid: &Grid, rings: &Rings, law: Law, lo: usize, hi: usize, isa: Isa) -> RingField {
         let plan = Plan::new(grid, rings, law, lo, hi);
-        let run = match plan.sums {
-            Sums::First => simd::select::<8, 0>(isa),
-            Sums::Second => simd::select::<0, 16>(isa),
-            Sums::Both => simd::select::<8, 16>(isa),
-        };
+        let run = [false, true].map(|t| match plan.sums {
+            Sums::First => simd::select::<8, 0>(isa, t),
+            Sums::Second => simd::select::<0, 16>(isa, t),
+            Sums::Both => simd::select::<8, 16>(isa, t),
+        });
         let c = law.coefficients();
         let ring0 = if plan.available.0 == 0 {
             rings
@@ -147,7 +148,8 @@ impl RingField {
             // only in its own row, at most `g <= 2` cells either side (the plan builds them so
             // and `independent` checked no other run's reads reach it), which the kernel's
             // delayed stores allow; otherwise the output is the scratch, disjoint from the field.
-            unsafe { (self.run)(out, &ptrs[..slots], 2 * run.len as usize, self.coeffs) };
+            let kernel = self.run[run.transposed as usize];
+            unsafe { kernel(out, &ptrs[..slots], 2 * run.len as usize, self.coeffs) };
         }
         let buf = as_f64_mut(&mut self.buf);
         let plan = &self.plan;

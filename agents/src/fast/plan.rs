@@ -77,6 +77,8 @@ pub(crate) struct Run {
     pub scratch: u32,
     /// Slot `k`'s first input location is `Plan::ins[ins + k]`.
     pub ins: u32,
+    /// In the transposed storage (a column of the lattice).
+    pub transposed: bool,
 }
 
 /// The precomputed schedule of one history on one range of rings.
@@ -340,6 +342,7 @@ impl Plan {
                             len: (end - x0) as u32,
                             scratch: 0,
                             ins: 0,
+                            transposed: o == 1,
                         };
                         runs_of[r as usize].push((run, ins));
                     }

@@ -63,12 +63,16 @@ impl Isa {
     }
 }
 
-/// The kernel for `isa` (which must be available) with `F` and `S` slots.
-pub(crate) fn select<const F: usize, const S: usize>(isa: Isa) -> RunFn {
+/// The kernel for `isa` (which must be available) with `F` and `S` slots, for runs of the
+/// upright storage (`transposed` false: slot `(di, dj)` is `di` along the run, `dj` across) or
+/// of the transposed one (the other way round).
+pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool) -> RunFn {
     assert!(isa.available(), "{isa:?} is not available on this CPU");
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => avx512::<F, S>,
+        Isa::Avx512 if transposed => avx512::<F, S, true>,
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => avx512::<F, S, false>,
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => avx2::<F, S>,
         _ => portable::<F, S>,
@@ -194,8 +198,8 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
 /// The AVX-512 kernel. Each storage row is placed so that equal columns share their 64-byte
 /// alignment across rows (see `plan`), so the kernel walks whole aligned vectors of 4 cells
 /// (the first and last masked) and reads every neighbour row as aligned vectors `B` (this
-/// one) and `C` (the next). A slot `di = 0` is `B`; `di > 0` is `B` shifted by `di` cells
-/// with `valignq` from `C`; `di < 0` is an unaligned load. Unaligned loads cross a cache line
+/// one) and `C` (the next). A slot `dx = 0` along the row is `B`; `dx > 0` is `B` shifted by
+/// `dx` cells with `valignq` from `C`; `dx < 0` is an unaligned load. Unaligned loads cross a cache line
 /// and cost two, shifts compete with the adds for a port: right neighbours shifted and left
 /// ones loaded roughly balances the two. Each lane still adds its slots in order.
 ///
@@ -203,7 +207,7 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
 /// padded by that much, and only the run's own lanes are ever stored.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn avx512<const F: usize, const S: usize>(
+unsafe fn avx512<const F: usize, const S: usize, const T: bool>(
     out: *mut f64,
     ins: &[*const f64],
     n: usize,
@@ -215,9 +219,12 @@ unsafe fn avx512<const F: usize, const S: usize>(
     let g: isize = if S == 0 { 1 } else { 2 };
     let nrows = (2 * g + 1) as usize;
     // Each row's pointer at the run's own column (di = 0), from any slot of that row.
+    // In the transposed storage a slot's `dj` runs along the row and `di` across.
+    let along = |(di, dj): (isize, isize)| if T { (dj, di) } else { (di, dj) };
     let mut rows = [std::ptr::null::<f64>(); 5];
-    for (k, &(di, dj)) in slots.iter().enumerate() {
-        rows[(dj + g) as usize] = ins[k].wrapping_offset(-2 * di);
+    for (k, &slot) in slots.iter().enumerate() {
+        let (dx, dy) = along(slot);
+        rows[(dy + g) as usize] = ins[k].wrapping_offset(-2 * dx);
     }
     let c1 = _mm512_set1_pd(c[0]);
     let c2 = _mm512_set1_pd(c[1]);
@@ -250,12 +257,13 @@ unsafe fn avx512<const F: usize, const S: usize>(
         // Two vectors at `t` and `t + 8` from row vectors `b` (at `t`), `m` and `e`.
         let pair = |b: &[__m512d; 5], m: &[__m512d; 5], e: &[__m512d; 5], t: isize| {
             let (mut s1, mut s2) = ([_mm512_setzero_pd(); 2], [_mm512_setzero_pd(); 2]);
-            for (k, &(di, dj)) in slots.iter().enumerate() {
-                let r = (dj + g) as usize;
-                let v = match di {
+            for (k, &slot) in slots.iter().enumerate() {
+                let (dx, dy) = along(slot);
+                let r = (dy + g) as usize;
+                let v = match dx {
                     0 => [b[r], m[r]],
-                    1 | 2 => [shift(di, b[r], m[r]), shift(di, m[r], e[r])],
-                    _ => [load(r, t + 2 * di), load(r, t + 8 + 2 * di)],
+                    1 | 2 => [shift(dx, b[r], m[r]), shift(dx, m[r], e[r])],
+                    _ => [load(r, t + 2 * dx), load(r, t + 8 + 2 * dx)],
                 };
                 let s = if k < F { &mut s1 } else { &mut s2 };
                 s[0] = _mm512_add_pd(s[0], v[0]);
@@ -290,5 +298,95 @@ unsafe fn avx512<const F: usize, const S: usize>(
         for &(at, x) in &pending[..held] {
             _mm512_mask_storeu_pd(out.offset(at), mask(at), x);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every variant against the portable kernel on rows of pseudo-random values, for every
+    /// length and alignment of the run, separate output and in place.
+    fn variants_agree<const F: usize, const S: usize>() {
+        let g: isize = if S == 0 { 1 } else { 2 };
+        let slots = slot_offsets::<F, S>();
+        let stride = 96isize;
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (isa, transposed) in [
+            (Isa::Avx512, false),
+            (Isa::Avx512, true),
+            (Isa::Avx2, false),
+        ] {
+            if !isa.available() {
+                continue;
+            }
+            let run = select::<F, S>(isa, transposed);
+            for n in 1..40usize {
+                for start in 0..8isize {
+                    for in_place in [false, true] {
+                        let rows = 2 * g + 1;
+                        let mut a: Vec<f64> = (0..(rows + 2) * stride).map(|_| rnd()).collect();
+                        let mut b = a.clone();
+                        let base = 2 * (stride / 2) + 2 * start; // even: x, y pairs
+                        let ptrs = |buf: &mut Vec<f64>| -> (Vec<*const f64>, *mut f64) {
+                            let p = buf.as_mut_ptr();
+                            let ins = slots
+                                .iter()
+                                .map(|&(di, dj)| {
+                                    let (dx, dy) = if transposed { (dj, di) } else { (di, dj) };
+                                    unsafe {
+                                        p.offset((1 + g + dy) * stride + base + 2 * dx)
+                                            as *const f64
+                                    }
+                                })
+                                .collect();
+                            let out = unsafe { p.offset((1 + g) * stride + base) };
+                            (ins, out)
+                        };
+                        let mut sep_a = vec![0.0; 2 * n];
+                        let mut sep_b = vec![0.0; 2 * n];
+                        let (ins_a, out_a) = ptrs(&mut a);
+                        let (ins_b, out_b) = ptrs(&mut b);
+                        let (oa, ob) = if in_place {
+                            (out_a, out_b)
+                        } else {
+                            (sep_a.as_mut_ptr(), sep_b.as_mut_ptr())
+                        };
+                        unsafe {
+                            portable::<F, S>(oa, &ins_a, 2 * n, [0.3, 0.7]);
+                            run(ob, &ins_b, 2 * n, [0.3, 0.7]);
+                        }
+                        let same = |x: &[f64], y: &[f64]| {
+                            x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())
+                        };
+                        assert!(
+                            same(&a, &b) && same(&sep_a, &sep_b),
+                            "{isa:?} transposed {transposed} F={F} S={S} n={n} start={start} in_place={in_place}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn kernels_agree_first() {
+        variants_agree::<8, 0>();
+    }
+
+    #[test]
+    fn kernels_agree_second() {
+        variants_agree::<0, 16>();
+    }
+
+    #[test]
+    fn kernels_agree_both() {
+        variants_agree::<8, 16>();
     }
 }

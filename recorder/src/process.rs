@@ -1,0 +1,725 @@
+//! The recorder as its own process: the coordinator hands it each step's messages over iceoryx2
+//! shared memory and goes on stepping while it compresses and writes.
+//!
+//! Services under the run's prefix:
+//!
+//! | service | kind | from → to |
+//! |---|---|---|
+//! | `<prefix>/rec` | pub-sub `[f64]` + [`RecHeader`] | coordinator → recorder: the messages of each step |
+//! | `<prefix>/rec/ack` | pub-sub [`RecAck`] | recorder → coordinator: the last step written |
+//! | `<prefix>/rec/wake` | event | coordinator → recorder |
+//! | `<prefix>/rec/wake-coord` | event | recorder → coordinator |
+//!
+//! **Back-pressure without spinning.** Before it sends anything of step `m`, the coordinator
+//! waits (blocked on its wake-up event) until the recorder has acknowledged step
+//! `m - REC_DEPTH`; the wait is reported as back-pressure in the run summary. Nothing is ever
+//! dropped: the slice service is lossless and never holds more than `REC_DEPTH` steps.
+//!
+//! **Messages of a step**, each a slice with a header naming its kind: optional virtual
+//! configurations, the configuration with its step information, optional ghosts, an optional
+//! state checkpoint, then `END` (the recorder ends the step, which may close a chunk, and
+//! acknowledges it). `FINISH` makes the recorder write the summary and exit.
+//!
+//! **Failures.** The coordinator knows its child: a recorder that dies is noticed at the next
+//! wait (`Child::try_wait`), and the run stops with the log as the recorder left it (every
+//! complete chunk readable). The recorder watches its parent: a coordinator that dies leaves
+//! the log unfinished but readable, and the recorder exits.
+
+use crate::{Compression, LogHeader, LogWriter, RecordError, StepInfo, WriterOptions};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use swarm_agents::{EngineState, Grid};
+
+/// Steps that may be in flight between the coordinator and the recorder.
+pub const REC_DEPTH: u64 = 4;
+/// The start-up handshake gives up after this long.
+const HANDSHAKE: Duration = Duration::from_secs(10);
+/// A recorder silent for this long (while alive) is declared hung.
+const SILENT: Duration = Duration::from_secs(120);
+
+/// Kinds of [`RecHeader`].
+pub mod kind {
+    /// Positions, then each set's `(dx, dy)`, then per agent compute and wait times (ns as f64).
+    pub const CONFIG: u32 = 0;
+    /// Fictitious cells' `(x, y)`, in the grid's ghost order.
+    pub const GHOSTS: u32 = 1;
+    /// Each set's `(dx, dy)`, then per set `ux` then `uy` over the padded frame.
+    pub const STATE: u32 = 2;
+    /// A virtual configuration's positions; `set` and `ring` in the header.
+    pub const VIRTUAL: u32 = 3;
+    /// End of the step.
+    pub const END: u32 = 4;
+    /// Write the summary and exit.
+    pub const FINISH: u32 = 5;
+}
+
+/// Header of a message to the recorder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("SwarmRecHeader")]
+#[repr(C)]
+pub struct RecHeader {
+    /// The step.
+    pub step: u64,
+    /// One of [`kind`].
+    pub kind: u32,
+    /// Leader set (virtual configurations).
+    pub set: u32,
+    /// Ring (virtual configurations).
+    pub ring: u32,
+    /// Agents whose times follow (configurations).
+    pub agents: u32,
+}
+
+/// The recorder's acknowledgement: every message up to `step`'s end is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("SwarmRecAck")]
+#[repr(C)]
+pub struct RecAck {
+    /// The last step ended, or `u64::MAX` once the log is finished.
+    pub step: u64,
+    /// 0 while running; 1 after `FINISH`.
+    pub finished: u64,
+}
+
+type Svc = ipc::Service;
+type RecService =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [f64], RecHeader>;
+type AckService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, RecAck, ()>;
+type Wake = iceoryx2::service::port_factory::event::PortFactory<Svc>;
+
+fn fail(context: impl Into<String>, e: impl std::fmt::Debug) -> RecordError {
+    RecordError::Process {
+        context: context.into(),
+        message: format!("{e:?}"),
+    }
+}
+
+/// Sizes both sides agree on (the recorder opens what the coordinator created).
+#[derive(Debug, Clone, Copy)]
+struct Sizing {
+    /// Messages of one step, at most.
+    per_step: usize,
+}
+
+fn services(
+    node: &Node<Svc>,
+    prefix: &str,
+    s: Sizing,
+    create: bool,
+) -> Result<(RecService, AckService, Wake, Wake), RecordError> {
+    let name = |n: &str| ServiceName::new(n).map_err(|e| fail(format!("service name {n}"), e));
+    let rec = format!("{prefix}/rec");
+    let b = node
+        .service_builder(&name(&rec)?)
+        .publish_subscribe::<[f64]>()
+        .user_header::<RecHeader>()
+        .max_publishers(1)
+        .max_subscribers(1)
+        .max_nodes(4)
+        .subscriber_max_buffer_size(s.per_step * (REC_DEPTH as usize + 1))
+        .history_size(0)
+        .enable_safe_overflow(false);
+    let rec_svc = if create {
+        b.create().map_err(|e| fail(format!("creating {rec}"), e))?
+    } else {
+        b.open().map_err(|e| fail(format!("opening {rec}"), e))?
+    };
+    let ack = format!("{prefix}/rec/ack");
+    let b = node
+        .service_builder(&name(&ack)?)
+        .publish_subscribe::<RecAck>()
+        .max_publishers(1)
+        .max_subscribers(1)
+        .max_nodes(4)
+        .subscriber_max_buffer_size(8)
+        .history_size(0)
+        .enable_safe_overflow(true);
+    let ack_svc = if create {
+        b.create().map_err(|e| fail(format!("creating {ack}"), e))?
+    } else {
+        b.open().map_err(|e| fail(format!("opening {ack}"), e))?
+    };
+    let mut wakes = Vec::new();
+    for w in ["wake", "wake-coord"] {
+        let n = format!("{prefix}/rec/{w}");
+        let b = node
+            .service_builder(&name(&n)?)
+            .event()
+            .max_notifiers(1)
+            .max_listeners(1)
+            .max_nodes(4);
+        wakes.push(if create {
+            b.create().map_err(|e| fail(format!("creating {n}"), e))?
+        } else {
+            b.open().map_err(|e| fail(format!("opening {n}"), e))?
+        });
+    }
+    let to_coord = wakes.pop().expect("two");
+    let to_rec = wakes.pop().expect("two");
+    Ok((rec_svc, ack_svc, to_rec, to_coord))
+}
+
+fn wait(listener: &Listener<Svc>, timeout: Duration) -> Result<(), RecordError> {
+    match listener.timed_wait(|_| {}, timeout) {
+        Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(fail("waiting for a wake-up", e)),
+    }
+}
+
+/// How the coordinator starts a recorder.
+#[derive(Debug, Clone)]
+pub struct RecorderOptions {
+    /// The `swarm-recorder` executable.
+    pub exe: PathBuf,
+    /// The run's service prefix.
+    pub prefix: String,
+    /// The log to write.
+    pub out: PathBuf,
+    /// Its header.
+    pub header: LogHeader,
+    /// Chunk compression.
+    pub compression: Compression,
+    /// Compression level (0 = default).
+    pub compression_level: u32,
+    /// Virtual configurations per step, at most (0 unless recorded).
+    pub virtual_per_step: usize,
+}
+
+/// The coordinator's end of a recorder process.
+pub struct RecorderProcess {
+    child: Option<Child>,
+    _node: Node<Svc>,
+    publisher: Publisher<Svc, [f64], RecHeader>,
+    acks: Subscriber<Svc, RecAck, ()>,
+    wake_rec: Notifier<Svc>,
+    listener: Listener<Svc>,
+    acked: Option<u64>,
+    out: PathBuf,
+    header_file: PathBuf,
+    /// Time spent waiting for the recorder to catch up.
+    pub backpressure: Duration,
+}
+
+impl std::fmt::Debug for RecorderProcess {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecorderProcess")
+            .field("acked", &self.acked)
+            .finish()
+    }
+}
+
+impl RecorderProcess {
+    /// Creates the services, starts the recorder and waits until it is attached.
+    pub fn spawn(opts: &RecorderOptions) -> Result<RecorderProcess, RecordError> {
+        set_log_level(LogLevel::Error);
+        let node = NodeBuilder::new()
+            .create::<Svc>()
+            .map_err(|e| fail("creating the coordinator's recorder node", e))?;
+        let sizing = Sizing {
+            per_step: 5 + opts.virtual_per_step,
+        };
+        let (rec, ack, to_rec, to_coord) = services(&node, &opts.prefix, sizing, true)?;
+        let len = opts.header.configuration_len() + 4 * (opts.header.sets as usize + 64);
+        let publisher = rec
+            .publisher_builder()
+            .initial_max_slice_len(len)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| fail("publishing to the recorder", e))?;
+        let acks = ack
+            .subscriber_builder()
+            .create()
+            .map_err(|e| fail("subscribing to the recorder's acks", e))?;
+        let wake_rec = to_rec
+            .notifier_builder()
+            .create()
+            .map_err(|e| fail("notifier to the recorder", e))?;
+        let listener = to_coord
+            .listener_builder()
+            .create()
+            .map_err(|e| fail("listener for the recorder", e))?;
+        let header_file =
+            std::env::temp_dir().join(format!("{}.header.json", opts.prefix.replace('/', "-")));
+        let json =
+            serde_json::to_vec(&opts.header).map_err(|e| fail("encoding the log header", e))?;
+        std::fs::write(&header_file, json).map_err(|e| RecordError::Io {
+            path: header_file.clone(),
+            what: "write the header file",
+            source: e,
+        })?;
+        let mut cmd = Command::new(&opts.exe);
+        cmd.arg("--prefix")
+            .arg(&opts.prefix)
+            .arg("--out")
+            .arg(&opts.out)
+            .arg("--header")
+            .arg(&header_file)
+            .arg("--compression")
+            .arg(match opts.compression {
+                Compression::None => "none",
+                Compression::Lz4 => "lz4",
+                Compression::Zstd => "zstd",
+            })
+            .arg("--compression-level")
+            .arg(opts.compression_level.to_string())
+            .arg("--virtual-per-step")
+            .arg(opts.virtual_per_step.to_string())
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            // Its own process group: a terminal's Ctrl-C reaches the coordinator, which finishes
+            // the log through the recorder instead of killing it.
+            .process_group(0);
+        let child = cmd
+            .spawn()
+            .map_err(|e| fail(format!("starting {}", opts.exe.display()), e))?;
+        let mut me = RecorderProcess {
+            child: Some(child),
+            _node: node,
+            publisher,
+            acks,
+            wake_rec,
+            listener,
+            acked: None,
+            out: opts.out.clone(),
+            header_file,
+            backpressure: Duration::ZERO,
+        };
+        let started = Instant::now();
+        loop {
+            me.check_alive()?;
+            let subscribers = rec.dynamic_config().number_of_subscribers();
+            let publishers = ack.dynamic_config().number_of_publishers();
+            if subscribers == 1 && publishers == 1 {
+                break;
+            }
+            if started.elapsed() > HANDSHAKE {
+                return Err(fail(
+                    "starting the recorder",
+                    format!(
+                        "not attached after {HANDSHAKE:?} ({subscribers} subscriber, {publishers} publisher)"
+                    ),
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        use iceoryx2::port::update_connections::UpdateConnections;
+        me.publisher
+            .update_connections()
+            .map_err(|e| fail("connecting to the recorder", e))?;
+        me.acks
+            .update_connections()
+            .map_err(|e| fail("connecting to the recorder", e))?;
+        Ok(me)
+    }
+
+    fn check_alive(&mut self) -> Result<(), RecordError> {
+        if let Some(child) = &mut self.child
+            && let Some(status) = child
+                .try_wait()
+                .map_err(|e| fail("checking the recorder", e))?
+        {
+            self.child = None;
+            return Err(RecordError::Process {
+                context: "the recorder process".into(),
+                message: format!("exited ({status}) before the log was finished"),
+            });
+        }
+        Ok(())
+    }
+
+    fn drain_acks(&mut self) -> Result<(), RecordError> {
+        while let Some(a) = self
+            .acks
+            .receive()
+            .map_err(|e| fail("receiving the recorder's acks", e))?
+        {
+            self.acked = Some(self.acked.map_or(a.step, |s| s.max(a.step)));
+        }
+        Ok(())
+    }
+
+    /// Blocks until the recorder has acknowledged `step` (or finished), without spinning.
+    fn wait_acked(&mut self, step: u64) -> Result<(), RecordError> {
+        let started = Instant::now();
+        loop {
+            self.drain_acks()?;
+            if self.acked.is_some_and(|a| a >= step) {
+                self.backpressure += started.elapsed();
+                return Ok(());
+            }
+            self.check_alive()?;
+            if started.elapsed() > SILENT {
+                return Err(fail(
+                    "the recorder",
+                    format!("no acknowledgement of step {step} for {SILENT:?}"),
+                ));
+            }
+            wait(&self.listener, Duration::from_millis(100))?;
+        }
+    }
+
+    fn send(&mut self, header: RecHeader, parts: &[&[f64]]) -> Result<(), RecordError> {
+        if header.step >= REC_DEPTH && header.kind != kind::FINISH {
+            self.wait_acked(header.step - REC_DEPTH)?;
+        }
+        let len: usize = parts.iter().map(|p| p.len()).sum::<usize>().max(1);
+        let sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(|e| fail(format!("loaning {len} values for the recorder"), e))?;
+        let mut sample = sample;
+        *sample.user_header_mut() = header;
+        let mut it = parts.iter().flat_map(|p| p.iter().copied());
+        let sample = sample.write_from_fn(|_| it.next().unwrap_or(0.0));
+        sample
+            .send()
+            .map_err(|e| fail("sending to the recorder", e))?;
+        self.wake_rec
+            .notify()
+            .map_err(|e| fail("waking the recorder", e))?;
+        Ok(())
+    }
+
+    /// Step `info.step`'s configuration and information.
+    pub fn configuration(&mut self, positions: &[f64], info: &StepInfo) -> Result<(), RecordError> {
+        let ds: Vec<f64> = info
+            .leader_displacements
+            .iter()
+            .flat_map(|d| [d[0], d[1]])
+            .collect();
+        let times: Vec<f64> = info
+            .compute_ns
+            .iter()
+            .chain(&info.wait_ns)
+            .map(|&t| t as f64)
+            .collect();
+        let h = RecHeader {
+            step: info.step,
+            kind: kind::CONFIG,
+            agents: info.compute_ns.len() as u32,
+            ..RecHeader::default()
+        };
+        self.send(h, &[positions, &ds, &times])
+    }
+
+    /// Step `step`'s fictitious cells (the engine's order).
+    pub fn ghosts(
+        &mut self,
+        step: u64,
+        ghosts: &[(i64, i64, f64, f64)],
+    ) -> Result<(), RecordError> {
+        let xy: Vec<f64> = ghosts.iter().flat_map(|g| [g.2, g.3]).collect();
+        self.send(
+            RecHeader {
+                step,
+                kind: kind::GHOSTS,
+                ..RecHeader::default()
+            },
+            &[&xy],
+        )
+    }
+
+    /// A state checkpoint.
+    pub fn state(&mut self, state: &EngineState) -> Result<(), RecordError> {
+        let ds: Vec<f64> = state
+            .leader_displacements
+            .iter()
+            .flat_map(|d| [d[0], d[1]])
+            .collect();
+        let mut parts: Vec<&[f64]> = vec![&ds];
+        for (x, y) in &state.fields {
+            parts.push(x);
+            parts.push(y);
+        }
+        self.send(
+            RecHeader {
+                step: state.step,
+                kind: kind::STATE,
+                ..RecHeader::default()
+            },
+            &parts,
+        )
+    }
+
+    /// A virtual configuration of step `step`.
+    pub fn virtual_config(
+        &mut self,
+        step: u64,
+        set: u32,
+        ring: u32,
+        positions: &[f64],
+    ) -> Result<(), RecordError> {
+        self.send(
+            RecHeader {
+                step,
+                kind: kind::VIRTUAL,
+                set,
+                ring,
+                agents: 0,
+            },
+            &[positions],
+        )
+    }
+
+    /// Ends step `step`.
+    pub fn end_step(&mut self, step: u64) -> Result<(), RecordError> {
+        self.send(
+            RecHeader {
+                step,
+                kind: kind::END,
+                ..RecHeader::default()
+            },
+            &[],
+        )
+    }
+
+    /// Finishes the log and waits for the recorder to exit; returns the file's size.
+    pub fn finish(mut self) -> Result<u64, RecordError> {
+        let last = self.acked.unwrap_or(0);
+        self.send(
+            RecHeader {
+                step: last,
+                kind: kind::FINISH,
+                ..RecHeader::default()
+            },
+            &[],
+        )?;
+        self.wait_acked(u64::MAX)?;
+        if let Some(mut child) = self.child.take() {
+            let status = child
+                .wait()
+                .map_err(|e| fail("waiting for the recorder", e))?;
+            if !status.success() {
+                return Err(fail(
+                    "the recorder process",
+                    format!("exited with {status}"),
+                ));
+            }
+        }
+        Ok(std::fs::metadata(&self.out).map(|m| m.len()).unwrap_or(0))
+    }
+
+    /// The recorder's process id.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(Child::id)
+    }
+}
+
+impl Drop for RecorderProcess {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.header_file);
+        if let Some(mut child) = self.child.take() {
+            // Unfinished: give it a moment to notice the coordinator's end, then make sure.
+            let deadline = Instant::now() + Duration::from_millis(500);
+            while Instant::now() < deadline {
+                if let Ok(Some(_)) = child.try_wait() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// What `swarm-recorder` is told on its command line.
+#[derive(Debug, Clone)]
+pub struct RecorderArgs {
+    /// The run's service prefix.
+    pub prefix: String,
+    /// The log to write.
+    pub out: PathBuf,
+    /// The header, as JSON.
+    pub header_file: PathBuf,
+    /// Chunk compression.
+    pub compression: Compression,
+    /// Compression level.
+    pub compression_level: u32,
+    /// Virtual configurations per step, at most.
+    pub virtual_per_step: usize,
+}
+
+/// The recorder process's loop: receive, write, acknowledge, until `FINISH`.
+pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
+    set_log_level(LogLevel::Error);
+    let header: LogHeader = serde_json::from_slice(&std::fs::read(&args.header_file).map_err(
+        |e| RecordError::Io {
+            path: args.header_file.clone(),
+            what: "read the header file",
+            source: e,
+        },
+    )?)
+    .map_err(|e| {
+        fail(
+            format!("reading the header {}", args.header_file.display()),
+            e,
+        )
+    })?;
+    let parent = std::os::unix::process::parent_id();
+    let node = NodeBuilder::new()
+        .create::<Svc>()
+        .map_err(|e| fail("creating the recorder node", e))?;
+    let (rec, ack, to_rec, to_coord) = services(
+        &node,
+        &args.prefix,
+        Sizing {
+            per_step: 5 + args.virtual_per_step,
+        },
+        false,
+    )?;
+    let subscriber = rec
+        .subscriber_builder()
+        .create()
+        .map_err(|e| fail("subscribing to the coordinator", e))?;
+    let acks = ack
+        .publisher_builder()
+        .create()
+        .map_err(|e| fail("publishing acks", e))?;
+    let listener = to_rec
+        .listener_builder()
+        .create()
+        .map_err(|e| fail("listening for the coordinator", e))?;
+    let notifier = to_coord
+        .notifier_builder()
+        .create()
+        .map_err(|e| fail("notifying the coordinator", e))?;
+    let options = WriterOptions {
+        compression: args.compression,
+        compression_level: args.compression_level,
+        ..WriterOptions::default()
+    };
+    let mut writer = LogWriter::create(&args.out, &header, &options)?;
+    let n = header.size as usize;
+    let grid =
+        Grid::new(n, header.depth as usize).map_err(|e| fail("the log header's lattice", e))?;
+    let ghost_cells: Vec<(i64, i64)> = grid
+        .ghosts()
+        .iter()
+        .map(|&(g, _)| {
+            let (i, j) = grid.coords(g as usize);
+            (i as i64, j as i64)
+        })
+        .collect();
+    let conf_len = header.configuration_len();
+    let sets = header.sets as usize;
+    let padded = grid.padded_cells();
+    let mut last_heard = Instant::now();
+    loop {
+        let Some(sample) = subscriber
+            .receive()
+            .map_err(|e| fail("receiving from the coordinator", e))?
+        else {
+            if std::os::unix::process::parent_id() != parent {
+                return Err(fail(
+                    "the recorder",
+                    "the coordinator died; the log is left unfinished (every complete chunk is readable)",
+                ));
+            }
+            if last_heard.elapsed() > SILENT {
+                return Err(fail(
+                    "the recorder",
+                    format!("nothing from the coordinator for {SILENT:?}"),
+                ));
+            }
+            wait(&listener, Duration::from_millis(100))?;
+            continue;
+        };
+        last_heard = Instant::now();
+        let h = *sample.user_header();
+        let p = sample.payload();
+        match h.kind {
+            kind::CONFIG => {
+                let k = h.agents as usize;
+                let (pos, rest) = p.split_at(conf_len);
+                let ds = rest[..2 * sets]
+                    .chunks_exact(2)
+                    .map(|c| [c[0], c[1]])
+                    .collect();
+                let times = &rest[2 * sets..2 * sets + 2 * k];
+                writer.write_configuration(h.step, pos)?;
+                writer.write_step_info(&StepInfo {
+                    step: h.step,
+                    leader_displacements: ds,
+                    compute_ns: times[..k].iter().map(|&t| t as u64).collect(),
+                    wait_ns: times[k..].iter().map(|&t| t as u64).collect(),
+                })?;
+            }
+            kind::GHOSTS => {
+                let g: Vec<(i64, i64, f64, f64)> = ghost_cells
+                    .iter()
+                    .zip(p.chunks_exact(2))
+                    .map(|(&(i, j), c)| (i, j, c[0], c[1]))
+                    .collect();
+                writer.write_ghosts(h.step, &g)?;
+            }
+            kind::STATE => {
+                let ds = p[..2 * sets]
+                    .chunks_exact(2)
+                    .map(|c| [c[0], c[1]])
+                    .collect();
+                let fields = p[2 * sets..]
+                    .chunks_exact(2 * padded)
+                    .map(|f| (f[..padded].to_vec(), f[padded..].to_vec()))
+                    .collect();
+                writer.write_state(&EngineState {
+                    step: h.step,
+                    fields,
+                    leader_displacements: ds,
+                })?;
+            }
+            kind::VIRTUAL => writer.write_virtual(h.step, h.set, h.ring, p)?,
+            kind::END => {
+                writer.end_step(h.step)?;
+                drop(sample);
+                acks.send_copy(RecAck {
+                    step: h.step,
+                    finished: 0,
+                })
+                .map_err(|e| fail("acknowledging", e))?;
+                notifier
+                    .notify()
+                    .map_err(|e| fail("waking the coordinator", e))?;
+            }
+            kind::FINISH => {
+                drop(sample);
+                let summary = writer.finish()?;
+                acks.send_copy(RecAck {
+                    step: u64::MAX,
+                    finished: 1,
+                })
+                .map_err(|e| fail("acknowledging", e))?;
+                notifier
+                    .notify()
+                    .map_err(|e| fail("waking the coordinator", e))?;
+                return Ok(summary.bytes);
+            }
+            other => {
+                return Err(fail(
+                    "the recorder",
+                    format!("unknown message kind {other}"),
+                ));
+            }
+        }
+    }
+}
+
+/// The `swarm-recorder` executable next to `exe` (or one folder up, for test binaries).
+pub fn recorder_exe_near(exe: &Path) -> Option<PathBuf> {
+    let dir = exe.parent()?;
+    [
+        dir.join("swarm-recorder"),
+        dir.join("..").join("swarm-recorder"),
+    ]
+    .into_iter()
+    .find(|p| p.is_file())
+}
