@@ -78,9 +78,9 @@ p(
 )
 p("")
 
-# ---------------------------------------------------------------- figures
-p("## Panels")
-p("")
+summary_at = len(out)  # the summary table goes here, once the verdicts are known
+
+# ---------------------------------------------------------------- figures (written at the end)
 figures = [
     ("fig02-virtual-configurations", "Figure 2: virtual configurations V0..V5 of step 1 (6 x 6, FNI, leader displaced by 1.5 along (1, -1)); red: cells already where they will be in C(1)"),
     ("fig04-fictitious-boundary", "Figure 4: a 10 x 10 swarm (black) and its fictitious boundary (red), FNI"),
@@ -101,16 +101,12 @@ figures = [
     ("fig15-two-leaders-fni", "Figure 15 (a-c): FNI, two opposite leaders at v = 0.05, t = 1, 100, 200"),
     ("fig15-two-leaders-mi", "Figure 15 (d-f): MI, same"),
 ]
+panels = ["## Panels", ""]
 for stem, caption in figures:
-    p(f"**{caption}** (`scenes/paper/{stem}.toml`)")
-    p("")
-    p(f"![{stem}](figures/{stem}.png)")
-    p("")
-p("Measurements over time (`swarm analyze LOG --plot`):")
-p("")
+    panels += [f"**{caption}** (`scenes/paper/{stem}.toml`)", "", f"![{stem}](figures/{stem}.png)", ""]
+panels += ["Measurements over time (`swarm analyze LOG --plot`):", ""]
 for stem in ["fig14-stop-at-500"]:
-    p(f"![{stem} measurements](figures/{stem}-analysis.png)")
-    p("")
+    panels += [f"![{stem} measurements](figures/{stem}-analysis.png)", ""]
 
 results = []  # (claim, verdict text)
 
@@ -153,8 +149,8 @@ p(
 p("")
 p(f"Reproduce: {cmd('fig05-pull-v001-fni')} (and the other laws, and `fig06-*`); tests {test('fni_deforms_more_than_sni_and_mi')}, {test('at_v_005_mi_is_slightly_more_deformed_than_sni')}.")
 p("")
-results.append(("FNI deforms far more than SNI and MI", verdict(ok1)))
-results.append(("at v = 0.05 MI slightly more deformed than SNI", verdict(ok1b)))
+results.append(("FNI deforms far more than SNI and MI", verdict(ok1), "1"))
+results.append(("at v = 0.05 MI slightly more deformed than SNI", verdict(ok1b), "1"))
 
 # ---------------------------------------------------------------- claim 2
 p("## 2. The shape converges to a limit configuration (v = 0.01, little change from t = 500 to 1000)")
@@ -198,8 +194,8 @@ p(
 p("")
 p(f"Reproduce: {cmd('fig05-pull-v001-fni')}; tests {test('under_a_uniform_pull_the_shape_residual_decreases')}, {test('under_a_uniform_pull_the_deformation_hardly_changes_from_500_to_1000')} (ignored: disagrees).")
 p("")
-results.append(("a limit shape is approached (residual decreases)", verdict(dec_all)))
-results.append(("practically no change from t = 500 to 1000 (21 x 21)", verdict(len(flat21) == 3)))
+results.append(("a limit shape is approached (residual decreases)", verdict(dec_all), "2"))
+results.append(("practically no change from t = 500 to 1000 (21 x 21)", verdict(len(flat21) == 3), "2"))
 
 # ---------------------------------------------------------------- claim 3
 p("## 3. A critical time before the body translates appreciably")
@@ -239,7 +235,7 @@ p(
 p("")
 p(f"Reproduce: {cmd('fig11-translation')}; test {test('the_translation_is_small_before_a_critical_time')}.")
 p("")
-results.append(("critical time before the body translates (21 x 21)", verdict(ok3[21])))
+results.append(("critical time before the body translates (21 x 21)", verdict(ok3[21]), "3"))
 
 # ---------------------------------------------------------------- claim 4
 p("## 4. The upper-left angle: near 90 degrees at v = 0.01, smaller at higher speed, decreasing under acceleration")
@@ -302,9 +298,9 @@ p(f"θ keeps decreasing up to t = 1000: {verdict(ok4c)}.")
 p("")
 p(f"Reproduce: {cmd('fig12-push-v010')}, {cmd('fig13-accelerated')}; tests {test('the_upper_left_angle_is_near_90_at_v_001_and_decreases_with_speed')}, {test('pushed_the_upper_left_angle_decreases_with_speed')} (ignored: disagrees), {test('the_upper_left_angle_keeps_decreasing_under_acceleration')}.")
 p("")
-results.append(("θ near 90 at v = 0.01 and decreasing with speed (pulled)", verdict(ok4a)))
-results.append(("θ decreasing with speed, figure 12 as captioned (pushed)", verdict(ok4p)))
-results.append(("θ keeps decreasing under acceleration", verdict(ok4c)))
+results.append(("θ near 90 at v = 0.01 and decreasing with speed (pulled)", verdict(ok4a), "4"))
+results.append(("θ decreasing with speed, figure 12 as captioned (pushed)", verdict(ok4p), "4"))
+results.append(("θ keeps decreasing under acceleration", verdict(ok4c), "4"))
 
 # ---------------------------------------------------------------- claim 5
 p("## 5. A leader that stops: the body returns asymptotically to its original shape")
@@ -348,7 +344,7 @@ p(
 p("")
 p(f"Reproduce: {cmd('fig14-stop-at-500')}; test {test('after_a_stop_the_shape_returns_asymptotically')}.")
 p("")
-results.append(("after a stop the shape returns asymptotically", verdict(ok5[21] and ok5[11])))
+results.append(("after a stop the shape returns asymptotically", verdict(ok5[21] and ok5[11]), "5"))
 
 # ---------------------------------------------------------------- claim 6
 p("## 6. Pushing: FNI loses convexity around the pushed vertex, SNI does not")
@@ -405,8 +401,8 @@ p(
 p("")
 p(f"Reproduce: {cmd('fig08-push-v001-sni')}; tests {test('pushing_makes_fni_lose_convexity_near_the_pushed_vertex')}, {test('pushing_leaves_sni_convex_near_the_pushed_vertex')} (ignored: disagrees).")
 p("")
-results.append(("pushed, FNI loses convexity near the vertex", verdict(ok6f)))
-results.append(("pushed, SNI stays convex near the vertex", verdict(ok6s)))
+results.append(("pushed, FNI loses convexity near the vertex", verdict(ok6f), "6"))
+results.append(("pushed, SNI stays convex near the vertex", verdict(ok6s), "6"))
 
 # ---------------------------------------------------------------- claim 7
 p("## 7. Two opposite leaders: MI keeps a more compact shape than FNI, its leaders more outdistanced")
@@ -445,8 +441,8 @@ p(
 p("")
 p(f"Reproduce: {cmd('fig15-two-leaders-mi')}; tests {test('two_opposite_leaders_mi_keeps_a_more_compact_shape_than_fni')} (ignored: disagrees), {test('two_opposite_leaders_are_more_sharply_outdistanced_with_mi')}.")
 p("")
-results.append(("two leaders: MI more compact than FNI", verdict(ok7a)))
-results.append(("two leaders: MI's leaders more outdistanced", verdict(ok7b)))
+results.append(("two leaders: MI more compact than FNI", verdict(ok7a), "7"))
+results.append(("two leaders: MI's leaders more outdistanced", verdict(ok7b), "7"))
 
 # ---------------------------------------------------------------- folds
 p("## Where the lattice stops being a valid map")
@@ -487,14 +483,14 @@ p(
 )
 p("")
 
-# ---------------------------------------------------------------- summary
-p("## Summary")
-p("")
-p("| observation | verdict |")
-p("|---|---|")
-for claim, v in results:
-    p(f"| {claim} | {v} |")
-p("")
+out += panels
 p("Regenerate everything: `scripts/paper-figures` (builds, runs, draws, measures, writes this page).")
+
+# ---------------------------------------------------------------- summary, near the top
+summary = ["## Summary", "", "| observation | verdict | section |", "|---|---|---|"]
+for claim, v, section in results:
+    summary.append(f"| {claim} | {v} | {section} |")
+summary += ["", "The panels of every figure are at the end of the page.", ""]
+out[summary_at:summary_at] = summary
 
 print("\n".join(out))

@@ -221,8 +221,8 @@ pub fn shape_deviation(n: usize, conf: &[f64]) -> f64 {
 /// body spreading. `None` when fewer than two cells remain.
 pub fn spread(n: usize, conf: &[f64], skip: &[Index]) -> Option<f64> {
     check(n, conf);
-    let keep = |k: usize| !skip.contains(&(k % n, k / n));
-    let cells: Vec<usize> = (0..n * n).filter(|&k| keep(k)).collect();
+    let skipped = mask(n, skip);
+    let cells: Vec<usize> = (0..n * n).filter(|&k| !skipped[k]).collect();
     if cells.len() < 2 {
         return None;
     }
@@ -264,10 +264,22 @@ pub fn boundary(n: usize) -> Vec<Index> {
 /// The boundary cells of the body, [`boundary`] without the cells in `skip` (the leaders): the
 /// polygon goes straight from the cell before a leader to the cell after it.
 pub fn body_boundary(n: usize, skip: &[Index]) -> Vec<Index> {
+    let skipped = mask(n, skip);
     boundary(n)
         .into_iter()
-        .filter(|c| !skip.contains(c))
+        .filter(|&(i, j)| !skipped[j * n + i])
         .collect()
+}
+
+/// `true` at `j * n + i` for every cell `(i, j)` of `cells` inside the lattice.
+fn mask(n: usize, cells: &[Index]) -> Vec<bool> {
+    let mut m = vec![false; n * n];
+    for &(i, j) in cells {
+        if i < n && j < n {
+            m[j * n + i] = true;
+        }
+    }
+    m
 }
 
 /// Turning angle at every vertex of the boundary polygon, in the order of [`boundary`], degrees
@@ -657,7 +669,14 @@ pub fn write_table(a: &Analysis, out: &mut dyn Write) -> std::io::Result<()> {
         if a.truncated { " (truncated log)" } else { "" }
     )?;
     match &a.leaders_unknown {
-        None => writeln!(out, "# leaders: {:?}", a.leaders)?,
+        None if a.leaders.len() <= 8 => writeln!(out, "# leaders: {:?}", a.leaders)?,
+        None => writeln!(
+            out,
+            "# leaders: {} cells, {:?} ... {:?}",
+            a.leaders.len(),
+            a.leaders[0],
+            a.leaders[a.leaders.len() - 1]
+        )?,
         Some(why) => writeln!(out, "# leaders unknown ({why}): body measures include them")?,
     }
     writeln!(out, "{TABLE_COLUMNS}")?;

@@ -515,9 +515,24 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
     bar.finish_and_clear();
     if let Some(rec) = recording {
         outcome.backpressure = rec.backpressure();
-        let (bytes, write) = rec.finish().context("finishing the log")?;
-        outcome.log_bytes = bytes;
-        outcome.write = write;
+        match rec.finish() {
+            Ok((bytes, write)) => {
+                outcome.log_bytes = bytes;
+                outcome.write = write;
+            }
+            // The run already stopped for a recording failure: the log is what it is (every
+            // complete chunk readable); say so rather than fail a second time.
+            Err(e) if outcome.stopped.is_some() => {
+                let why = outcome.stopped.take().unwrap_or_default();
+                outcome.stopped = Some(format!(
+                    "{why}; the log could not be finished ({e:#}) and holds its complete chunks"
+                ));
+                if let Some(p) = &outcome.out {
+                    outcome.log_bytes = std::fs::metadata(p).map_or(0, |m| m.len());
+                }
+            }
+            Err(e) => return Err(e.context("finishing the log")),
+        }
     }
     Ok(outcome)
 }
@@ -634,10 +649,12 @@ fn run_inline(
                 latency_ns: t.elapsed().as_nanos() as u64,
             };
             let ghosts = config.record.ghosts.then(|| engine.ghost_positions());
-            rec.step(m == steps, &report, &positions, ghosts, &mut || {
+            if let Err(e) = rec.step(m == steps, &report, &positions, ghosts, &mut || {
                 engine.state()
-            })
-            .with_context(|| format!("recording step {m}"))?;
+            }) {
+                outcome.stopped = Some(format!("recording step {m} failed: {e:#}"));
+                break;
+            }
         }
         outcome.steps_done = m;
         outcome.latencies_ns.push(t.elapsed().as_nanos() as u64);
@@ -751,6 +768,9 @@ fn run_agents(
                 "agent {agent} died during step {step} ({why}); the log holds steps 0..={}",
                 step - 1
             ));
+        }
+        Err(DriveError::Sink { step, message }) => {
+            outcome.stopped = Some(format!("recording step {step} failed: {message}"));
         }
         Err(e) => {
             return Err(anyhow::Error::new(e).context(format!("after step {}", outcome.steps_done)));

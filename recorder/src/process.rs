@@ -201,6 +201,8 @@ pub struct RecorderProcess {
     wake_rec: Notifier<Svc>,
     listener: Listener<Svc>,
     acked: Option<u64>,
+    /// Why the recorder is gone, once it is.
+    died: Option<String>,
     out: PathBuf,
     header_file: PathBuf,
     /// Time spent waiting for the recorder to catch up.
@@ -289,6 +291,7 @@ impl RecorderProcess {
             wake_rec,
             listener,
             acked: None,
+            died: None,
             out: opts.out.clone(),
             header_file,
             backpressure: Duration::ZERO,
@@ -328,12 +331,15 @@ impl RecorderProcess {
                 .map_err(|e| fail("checking the recorder", e))?
         {
             self.child = None;
-            return Err(RecordError::Process {
-                context: "the recorder process".into(),
-                message: format!("exited ({status}) before the log was finished"),
-            });
+            self.died = Some(format!("exited ({status}) before the log was finished"));
         }
-        Ok(())
+        match &self.died {
+            Some(why) => Err(RecordError::Process {
+                context: "the recorder process".into(),
+                message: why.clone(),
+            }),
+            None => Ok(()),
+        }
     }
 
     fn drain_acks(&mut self) -> Result<(), RecordError> {
@@ -368,6 +374,7 @@ impl RecorderProcess {
     }
 
     fn send(&mut self, header: RecHeader, parts: &[&[f64]]) -> Result<(), RecordError> {
+        self.check_alive()?;
         if header.step >= REC_DEPTH && header.kind != kind::FINISH {
             self.wait_acked(header.step - REC_DEPTH)?;
         }

@@ -6,9 +6,10 @@
 //! Vectorising across cells never reorders a lane's sums, and there are no fused multiply-adds,
 //! so every variant gives the reference path's bits.
 //!
-//! Variants: AVX-512 through `std::arch` (aligned vectors, masked ends), chosen at run
-//! time when the CPU has it, and a portable version the compiler vectorises for whatever the
-//! build targets (also compiled with AVX2 enabled, used when the CPU has AVX2 but not AVX-512).
+//! Variants: AVX-512 through `std::arch`, chosen at run time when the CPU has it (all loads
+//! for first neighbours; aligned row vectors and shifts for laws with second neighbours, see
+//! `avx512_rows`), and a portable version the compiler vectorises for whatever the build
+//! targets (also compiled with AVX2 enabled, used when the CPU has AVX2 but not AVX-512).
 
 /// Computes `n` outputs at `out` from input rows `ins` (`F` first-neighbour slots, then `S`
 /// second-neighbour ones) with coefficients `c = [c1, c2]`.
@@ -26,7 +27,7 @@ pub(crate) type RunFn = unsafe fn(out: *mut f64, ins: &[*const f64], n: usize, c
 /// The instruction set a fast sweep runs its kernel with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Isa {
-    /// `std::arch` AVX-512F kernel.
+    /// `std::arch` AVX-512F kernels.
     Avx512,
     /// The portable kernel compiled with AVX2 enabled.
     Avx2,
@@ -69,10 +70,13 @@ impl Isa {
 pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool) -> RunFn {
     assert!(isa.available(), "{isa:?} is not available on this CPU");
     match isa {
+        // First neighbours only: 3 rows, shifts do not pay (measured); all loads.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 if transposed => avx512::<F, S, true>,
+        Isa::Avx512 if S == 0 => avx512_loads::<F, S>,
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => avx512::<F, S, false>,
+        Isa::Avx512 if transposed => avx512_rows::<F, S, true>,
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => avx512_rows::<F, S, false>,
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => avx2::<F, S>,
         _ => portable::<F, S>,
@@ -195,7 +199,7 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
     }
 }
 
-/// The AVX-512 kernel. Each storage row is placed so that equal columns share their 64-byte
+/// The AVX-512 kernel for laws with second neighbours (5 rows). Each storage row is placed so that equal columns share their 64-byte
 /// alignment across rows (see `plan`), so the kernel walks whole aligned vectors of 4 cells
 /// (the first and last masked) and reads every neighbour row as aligned vectors `B` (this
 /// one) and `C` (the next). A slot `dx = 0` along the row is `B`; `dx > 0` is `B` shifted by
@@ -207,7 +211,7 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
 /// padded by that much, and only the run's own lanes are ever stored.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn avx512<const F: usize, const S: usize, const T: bool>(
+unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
     out: *mut f64,
     ins: &[*const f64],
     n: usize,
@@ -254,49 +258,146 @@ unsafe fn avx512<const F: usize, const S: usize, const T: bool>(
     // within the padding the plan guarantees; stores are masked to the run.
     unsafe {
         let load = |r: usize, t: isize| _mm512_loadu_pd(rows[r].offset(t));
-        // Two vectors at `t` and `t + 8` from row vectors `b` (at `t`), `m` and `e`.
-        let pair = |b: &[__m512d; 5], m: &[__m512d; 5], e: &[__m512d; 5], t: isize| {
-            let (mut s1, mut s2) = ([_mm512_setzero_pd(); 2], [_mm512_setzero_pd(); 2]);
-            for (k, &slot) in slots.iter().enumerate() {
-                let (dx, dy) = along(slot);
-                let r = (dy + g) as usize;
-                let v = match dx {
-                    0 => [b[r], m[r]],
-                    1 | 2 => [shift(dx, b[r], m[r]), shift(dx, m[r], e[r])],
-                    _ => [load(r, t + 2 * dx), load(r, t + 8 + 2 * dx)],
-                };
-                let s = if k < F { &mut s1 } else { &mut s2 };
-                s[0] = _mm512_add_pd(s[0], v[0]);
-                s[1] = _mm512_add_pd(s[1], v[1]);
-            }
-            [comb(s1[0], s2[0]), comb(s1[1], s2[1])]
-        };
         // Start on the line holding `out`, so every vector below is aligned.
         let mut t = -((((out as usize) >> 3) & 7) as isize);
-        let mut b = [_mm512_setzero_pd(); 5];
-        for (r, v) in b.iter_mut().enumerate().take(nrows) {
-            *v = load(r, t);
+        // Vectors per iteration: two sums per vector (first and second neighbours) in flight
+        // each, with five rows of three vectors, fill the registers.
+        const V: usize = 2;
+        let vs = V;
+        // w[v][r]: row r's vector at t + 8 v, for v = 0 ..= vs.
+        let mut w = [[_mm512_setzero_pd(); 5]; V + 1];
+        for (r, x) in w[0].iter_mut().enumerate().take(nrows) {
+            *x = load(r, t);
         }
-        let mut pending: [(isize, __m512d); 2] = [(0, _mm512_setzero_pd()); 2];
+        let mut pending = [(0isize, _mm512_setzero_pd()); V];
         let mut held = 0;
         while t < n {
-            let (mut m, mut e) = ([_mm512_setzero_pd(); 5], [_mm512_setzero_pd(); 5]);
-            for r in 0..nrows {
-                m[r] = load(r, t + 8);
-                e[r] = load(r, t + 16);
+            for v in 1..=vs {
+                for r in 0..nrows {
+                    w[v][r] = load(r, t + 8 * v as isize);
+                }
             }
-            let v = pair(&b, &m, &e, t);
-            // Store the previous pair only now: these two vectors read its cells' old values.
+            let (mut s1, mut s2) = ([_mm512_setzero_pd(); V], [_mm512_setzero_pd(); V]);
+            // One slot, its index a literal so that its offsets (and so the choice of shift or
+            // load, and the registers) are constants: a loop over the slots is not unrolled.
+            macro_rules! slot {
+                ($($k:literal)*) => {$(
+                    if $k < F + S {
+                        let (dx, dy) = along(slots[$k]);
+                        let r = (dy + g) as usize;
+                        let s = if $k < F { &mut s1 } else { &mut s2 };
+                        for v in 0..vs {
+                            let q = match dx {
+                                0 => w[v][r],
+                                1 | 2 => shift(dx, w[v][r], w[v + 1][r]),
+                                _ => load(r, t + 8 * v as isize + 2 * dx),
+                            };
+                            s[v] = _mm512_add_pd(s[v], q);
+                        }
+                    }
+                )*};
+            }
+            slot!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23);
+            // Store the previous vectors only now: these ones read their cells' old values.
             for &(at, x) in &pending[..held] {
                 _mm512_mask_storeu_pd(out.offset(at), mask(at), x);
             }
-            pending = [(t, v[0]), (t + 8, v[1])];
-            held = if t + 8 < n { 2 } else { 1 };
-            b = e;
-            t += 16;
+            held = 0;
+            for v in 0..vs {
+                let at = t + 8 * v as isize;
+                if at < n {
+                    pending[held] = (at, comb(s1[v], s2[v]));
+                    held += 1;
+                }
+            }
+            w[0] = w[vs];
+            t += 8 * vs as isize;
         }
         for &(at, x) in &pending[..held] {
             _mm512_mask_storeu_pd(out.offset(at), mask(at), x);
+        }
+    }
+}
+
+/// The AVX-512 kernel for first neighbours only: every slot an unaligned load, four vectors of
+/// 4 cells per iteration, stores delayed by one block.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn avx512_loads<const F: usize, const S: usize>(
+    out: *mut f64,
+    ins: &[*const f64],
+    n: usize,
+    c: [f64; 2],
+) {
+    use std::arch::x86_64::*;
+    assert_eq!(ins.len(), F + S);
+    let c1 = _mm512_set1_pd(c[0]);
+    let c2 = _mm512_set1_pd(c[1]);
+    let comb = |s1: __m512d, s2: __m512d| {
+        if S == 0 {
+            _mm512_mul_pd(s1, c1)
+        } else if F == 0 {
+            _mm512_mul_pd(s2, c2)
+        } else {
+            _mm512_add_pd(_mm512_mul_pd(s1, c1), _mm512_mul_pd(s2, c2))
+        }
+    };
+    let block = |p: *const f64, mask: __mmask8| {
+        // SAFETY: masked lanes are neither read nor faulted on; the rest is within range.
+        unsafe { _mm512_maskz_loadu_pd(mask, p) }
+    };
+    let mut i = 0;
+    let mut pending: Option<(usize, [__m512d; 4])> = None;
+    // SAFETY (all loads and stores below): within the caller's `n` values of each row.
+    unsafe {
+        while i + 32 <= n {
+            let mut s1 = [_mm512_setzero_pd(); 4];
+            let mut s2 = [_mm512_setzero_pd(); 4];
+            for &p in &ins[..F] {
+                let p = p.add(i);
+                for (v, s) in s1.iter_mut().enumerate() {
+                    *s = _mm512_add_pd(*s, _mm512_loadu_pd(p.add(8 * v)));
+                }
+            }
+            for &p in &ins[F..] {
+                let p = p.add(i);
+                for (v, s) in s2.iter_mut().enumerate() {
+                    *s = _mm512_add_pd(*s, _mm512_loadu_pd(p.add(8 * v)));
+                }
+            }
+            let t = [0, 1, 2, 3].map(|v| comb(s1[v], s2[v]));
+            if let Some((at, p)) = pending.replace((i, t)) {
+                for (v, x) in p.iter().enumerate() {
+                    _mm512_storeu_pd(out.add(at + 8 * v), *x);
+                }
+            }
+            i += 32;
+        }
+        // The last (up to 4) vectors, the final one masked: all computed before any store.
+        let mut tail = [(0usize, 0 as __mmask8, _mm512_setzero_pd()); 4];
+        let mut count = 0;
+        while i < n {
+            let left = n - i;
+            let mask: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
+            let mut s1 = _mm512_setzero_pd();
+            let mut s2 = _mm512_setzero_pd();
+            for &p in &ins[..F] {
+                s1 = _mm512_add_pd(s1, block(p.add(i), mask));
+            }
+            for &p in &ins[F..] {
+                s2 = _mm512_add_pd(s2, block(p.add(i), mask));
+            }
+            tail[count] = (i, mask, comb(s1, s2));
+            count += 1;
+            i += 8;
+        }
+        if let Some((at, p)) = pending {
+            for (v, x) in p.iter().enumerate() {
+                _mm512_storeu_pd(out.add(at + 8 * v), *x);
+            }
+        }
+        for &(at, mask, x) in &tail[..count] {
+            _mm512_mask_storeu_pd(out.add(at), mask, x);
         }
     }
 }

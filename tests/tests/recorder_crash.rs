@@ -1,0 +1,143 @@
+//! A recorder process killed mid-run: the run stops with exit code 3, the truncated log keeps
+//! every complete chunk, its last step equals the same step of an uninterrupted run, and
+//! `swarm resume` (when present) completes it.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use swarm_tests::{Scratch, bin, swarm};
+
+const SCENE: &str = r#"
+size = 160
+law = "mi"
+steps = 4000
+
+[[leaders]]
+cells = [[159, 0]]
+motion = { kind = "uniform", speed = 0.01, direction = [1.0, -1.0] }
+"#;
+
+/// Children of `pid` whose command name is `name`.
+fn children_named(pid: u32, name: &str) -> Vec<u32> {
+    let list =
+        std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+    list.split_whitespace()
+        .filter_map(|c| c.parse::<u32>().ok())
+        .filter(|c| {
+            std::fs::read_to_string(format!("/proc/{c}/comm")).is_ok_and(|comm| comm.trim() == name)
+        })
+        .collect()
+}
+
+#[test]
+fn killing_the_recorder_stops_the_run_and_keeps_the_complete_chunks() {
+    let dir = Scratch::new("recorder-kill");
+    let scene = dir.write("scene.toml", SCENE);
+    let log = dir.path("killed.mcap");
+    let mut child = Command::new(bin("swarm"))
+        .args([
+            "run",
+            scene.to_str().unwrap(),
+            "-o",
+            log.to_str().unwrap(),
+            "--compression",
+            "none",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for the recorder, then for the log to grow past a few chunks, then kill it.
+    let started = Instant::now();
+    let recorder = loop {
+        if let Some(&r) = children_named(child.id(), "swarm-recorder").first() {
+            break r;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "no recorder process appeared"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "swarm ended before its recorder was seen"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    while std::fs::metadata(&log).map_or(0, |m| m.len()) < 8 << 20 {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "the log never grew"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(
+        Command::new("kill")
+            .args(["-9", &recorder.to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if started.elapsed() > Duration::from_secs(120) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("watchdog: swarm did not stop after its recorder died");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(3), "{err}");
+    assert!(err.contains("recorder"), "{err}");
+
+    let info = swarm(&["info", log.to_str().unwrap()]);
+    assert_eq!(
+        info.status.code(),
+        Some(3),
+        "a truncated log reads with exit 3"
+    );
+    assert!(String::from_utf8_lossy(&info.stdout).contains("truncated"));
+    let last = swarm(&["export", log.to_str().unwrap(), "--step", "last"]);
+    assert_eq!(last.status.code(), Some(3));
+    let last_step: u64 = {
+        let reader = swarm_recorder::LogReader::open(&log).unwrap();
+        reader.last_step().unwrap()
+    };
+    assert!(
+        last_step > 0 && last_step < 4000,
+        "last complete step {last_step}"
+    );
+    // The same step of an uninterrupted run (inline, in-process writer) exports the same bytes.
+    let whole = dir.path("whole.mcap");
+    let out = swarm(&[
+        "run",
+        scene.to_str().unwrap(),
+        "-o",
+        whole.to_str().unwrap(),
+        "--steps",
+        &last_step.to_string(),
+        "--recorder",
+        "inline",
+        "--compression",
+        "none",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let want = swarm(&[
+        "export",
+        whole.to_str().unwrap(),
+        "--step",
+        &last_step.to_string(),
+    ]);
+    assert_eq!(
+        String::from_utf8_lossy(&last.stdout),
+        String::from_utf8_lossy(&want.stdout),
+        "step {last_step}"
+    );
+}
