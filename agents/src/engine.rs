@@ -6,9 +6,9 @@
 //!   the array as it stands (rings `< r` already at step `m`, rings `>= r` and every ghost still
 //!   at step `m - 1`), written to a scratch buffer, then stored: that is exactly the dependency
 //!   rule, without any per-neighbour test. Ghosts are refreshed after the last ring.
-//! - the fast path (the default, [`crate::fast`]): contiguous runs in an upright and a
-//!   transposed copy, two step buffers, and several steps per pass over memory in
-//!   [`Engine::advance_many`].
+//! - the fast path (the default, [`crate::fast`]): contiguous vectorised runs in an upright
+//!   and a transposed copy of the lattice, updated in place, and several steps per pass over
+//!   memory in [`Engine::advance_many`].
 
 use crate::fast::{RingField, SweepPath};
 use crate::kernel::Kernel;
@@ -196,11 +196,14 @@ impl Engine {
     pub fn estimated_bytes(size: usize, depth: usize, sets: usize) -> u128 {
         let padded = (size as u128 + 2 * depth as u128).pow(2);
         let cells = (size as u128).pow(2);
-        // Per history on the fast path: two step buffers of (x, y) f64 over the cells, their
-        // fictitious frame and seam copies (padded cells plus a margin), the primary map (u32),
-        // and the ring order and ring map (u32); while the plan is built, two u32 and one u8
-        // temporary per cell.
-        let per_history = padded * 32 + (padded / 8) * 32 + cells * (4 + 8 + 9);
+        // Per history on the fast path: one (x, y) f64 pair per stored location, at most the
+        // padded grid in each of the two orientations plus row alignment (a corner, side or
+        // centre leader needs little more than one padded grid; a set of scattered cells can
+        // need both), the primary map (u32), the ring order and ring map (u32); while the plan
+        // is built, two u32 and one u8 temporary per cell. (The reference path holds
+        // padded * 16 + cells * 8.)
+        let stride = size as u128 + 2 * depth as u128;
+        let per_history = (2 * padded + 8 * stride) * 16 + cells * (4 + 8 + 9);
         per_history * sets as u128 + cells * 16
     }
 

@@ -16,6 +16,9 @@ struct Row {
     write_mb_s: f64,
 }
 
+/// A value of a row to draw.
+type Metric = fn(&Row) -> f64;
+
 fn read(path: &str) -> Result<Vec<Row>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {path}"))?;
     let mut lines = text.lines();
@@ -80,7 +83,7 @@ fn main() -> Result<()> {
         RGBColor(255, 127, 14),
         RGBColor(44, 160, 44),
     ];
-    let metrics: [(&str, fn(&Row) -> f64); 2] = [
+    let metrics: [(&str, Metric); 2] = [
         ("log bytes per cell per step", |r| r.bytes_per_cell_step),
         ("write speed, MB/s of message data", |r| r.write_mb_s),
     ];

@@ -1,9 +1,9 @@
 //! Writes a scene's configurations with `LogWriter` alone and times only the writing: the
 //! recording cost without the run around it (`scripts/bench-recording`).
 //!
-//! The engine computes each step untimed; then the messages `swarm run` records for it
-//! (configuration, step record, a checkpoint when a chunk is due and at the end) are written and
-//! timed, and so is `finish`. Prints one parseable line:
+//! The engine computes each step untimed; then the messages `swarm run` (with its default
+//! recorder process) records for it (configuration, step record, a checkpoint every
+//! `CHECKPOINT_EVERY` steps and at the end) are written and timed, and so is `finish`. Prints one parseable line:
 //!
 //! ```text
 //! write_only size=256 steps=300 compression=zstd level=3 bytes=.. payload_bytes=.. write_s=.. write_mb_s=.. bytes_per_cell_step=..
@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use swarm_agents::Engine;
-use swarm_coordinator::run::log_header;
+use swarm_coordinator::run::{CHECKPOINT_EVERY, log_header};
 use swarm_coordinator::scene::{Limits, load};
 use swarm_recorder::{Compression, LogWriter, StepInfo, WriterOptions};
 
@@ -61,8 +61,9 @@ fn main() -> Result<()> {
             compute_ns: vec![0],
             wait_ns: vec![0],
         };
-        // The checkpoint is built untimed (the engine's work), written timed.
-        let state = (m == 0 || m == steps || w.chunk_due(m)).then(|| engine.state());
+        // Checkpoints as a `swarm run` with its default recorder process writes them; built
+        // untimed (the engine's work), written timed.
+        let state = (m == steps || m.is_multiple_of(CHECKPOINT_EVERY)).then(|| engine.state());
         let t = Instant::now();
         w.write_configuration(m, &positions)?;
         w.write_step_info(&info)?;

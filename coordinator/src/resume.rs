@@ -51,7 +51,7 @@ pub enum Resumed {
         target: u64,
     },
     /// A new, complete log was written.
-    Written(ResumeOutcome),
+    Written(Box<ResumeOutcome>),
 }
 
 /// A resumed run.
@@ -188,12 +188,22 @@ pub fn resume(req: &ResumeRequest) -> Result<Resumed> {
         compression: req.compression,
         ..WriterOptions::default()
     };
-    let result = write_resumed(&reader, &config, target, state, recorded, &out, &opts, req);
-    if result.is_err() {
+    let mut created = false;
+    let result = write_resumed(
+        &reader,
+        &config,
+        target,
+        state,
+        recorded,
+        (&out, &mut created),
+        &opts,
+        req,
+    );
+    if result.is_err() && created {
         // A log that is not the continuation it claims to be must not be left behind.
         let _ = std::fs::remove_file(&out);
     }
-    result.map(Resumed::Written)
+    result.map(|o| Resumed::Written(Box::new(o)))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -203,7 +213,7 @@ fn write_resumed(
     target: u64,
     state: Option<EngineState>,
     recorded: Option<u64>,
-    out: &Path,
+    (out, created): (&Path, &mut bool),
     opts: &WriterOptions,
     req: &ResumeRequest,
 ) -> Result<ResumeOutcome> {
@@ -239,11 +249,13 @@ fn write_resumed(
             };
             let writer = LogWriter::create(out, &header, opts)
                 .with_context(|| format!("creating the log {}", out.display()))?;
+            *created = true;
             let (writer, n) = copy_steps(reader, writer, &mut sim, checkpoint, last)?;
             checked = n;
             (Recording::from_writer(writer), Some(checkpoint))
         }
         _ => {
+            *created = true; // possibly partly: a failure below removes it
             let mut rec = Recording::create_with(out, &header, opts, sim.engine)?;
             if let Some(last) = recorded {
                 // Re-simulate every recorded step (virtual configurations included), writing it

@@ -185,8 +185,8 @@ pub struct Recording {
 
 /// Where the log is written: by this process, or by a `swarm-recorder` process.
 enum Backend {
-    Inline(LogWriter),
-    Process(swarm_recorder::process::RecorderProcess),
+    Inline(Box<LogWriter>),
+    Process(Box<swarm_recorder::process::RecorderProcess>),
 }
 
 /// A recorder process writes a state checkpoint every this many steps (and at the last).
@@ -239,7 +239,7 @@ impl Recording {
         let p = swarm_recorder::process::RecorderProcess::spawn(opts)
             .with_context(|| format!("starting the recorder for {}", opts.out.display()))?;
         let mut rec = Recording {
-            backend: Backend::Process(p),
+            backend: Backend::Process(Box::new(p)),
             write_time: Duration::ZERO,
         };
         rec.initial(&opts.header, initial)?;
@@ -264,7 +264,7 @@ impl Recording {
     /// resume` copies the recorded steps first); [`Recording::step`] writes the next ones.
     pub fn from_writer(writer: LogWriter) -> Recording {
         Recording {
-            backend: Backend::Inline(writer),
+            backend: Backend::Inline(Box::new(writer)),
             write_time: Duration::ZERO,
         }
     }
@@ -313,7 +313,7 @@ impl Recording {
                 if let Some(g) = ghosts {
                     p.ghosts(m, &g)?;
                 }
-                if last || m % CHECKPOINT_EVERY == 0 {
+                if last || m.is_multiple_of(CHECKPOINT_EVERY) {
                     p.state(&state())?;
                 }
                 p.end_step(m)?;

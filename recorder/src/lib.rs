@@ -59,7 +59,9 @@
 //! indexes; a file without a summary (truncated) is scanned with mcap's streaming reader, which
 //! checks each chunk's CRC before delivering any of its messages, so a cut chunk delivers
 //! nothing. Reads of a truncated file return everything in its complete chunks without error;
-//! [`LogReader::is_truncated`] and [`LogReader::info`] say so.
+//! [`LogReader::is_truncated`] and [`LogReader::info`] say so. [`LogReader::for_each_message`]
+//! delivers every message of chosen topics and steps, decoded, in one pass (how `swarm resume`
+//! copies a log).
 //!
 //! # Example
 //! ```

@@ -168,7 +168,7 @@ fn replay_max_delivers_every_step_bit_for_bit() {
         String::from_utf8_lossy(&out.stderr)
     );
     // More steps than a subscriber buffer holds: the replay must wait for this subscriber.
-    assert!(61 > BUFFER);
+    const { assert!(61 > BUFFER) };
     let got = receive_replay(log, &[], 61, Duration::from_secs(60));
     check_against_log(log, &got, 0..=60);
 }

@@ -14,9 +14,11 @@
 //! - **Temporal blocking.** Step `m + 1`'s ring `r` needs step `m` only up to ring `r + g`, so
 //!   [`RingField::advance`] carries `K` steps through the rings on a skewed wavefront: ring `r`
 //!   of step `m + k` runs at wave `r + 2 g k`. The few rings in flight stay in cache and the
-//!   lattice streams through memory once per `K` steps. The skew is `2 g` rather than `g` so
-//!   that step `m` has finished ring `r + g` (the last reader of an old fictitious value sourced
-//!   in ring `r`) before step `m + 1` reaches ring `r - g` (the first reader of the new one).
+//!   lattice streams through memory once per `K` steps. One copy of the field suffices: step
+//!   `m + 1` overwrites ring `r` only after step `m` has finished ring `r + g`, the last to read
+//!   ring `r` at step `m`. The skew is `2 g` rather than `g` so that step `m` has also finished
+//!   ring `r + g` (the last reader of an old fictitious value sourced in ring `r`) before step
+//!   `m + 1` reaches ring `r - g` (the first reader of the new one).
 //!
 //! Every cell sums its neighbours in the fixed order of [`crate::law::FIRST_OFFSETS`] then
 //! [`crate::law::SECOND_OFFSETS`], one lane per cell, and combines them as
@@ -343,4 +345,44 @@ fn true_index(grid: &Grid, p: usize) -> usize {
     let (i, j) = grid.coords(p);
     let last = grid.size() as isize - 1;
     (j.clamp(0, last) * grid.size() as isize + i.clamp(0, last)) as usize
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each orientation stores at most the whole padded grid, plus row alignment: the bound
+    /// `Engine::estimated_bytes` uses. A corner, centre or side leader stores little more than
+    /// the padded grid once.
+    #[test]
+    fn storage_stays_within_the_estimate() {
+        for law in [Law::FNI, Law::MI] {
+            for n in [2usize, 5, 64, 301, 1000] {
+                let grid = Grid::new(n, law.depth()).unwrap();
+                let l = n as u32 - 1;
+                let shapes: Vec<(Vec<(u32, u32)>, bool)> = vec![
+                    (vec![(l, 0)], true),
+                    (vec![(l / 2, l / 2)], true),
+                    ((0..n as u32).map(|i| (i, 0)).collect(), true),
+                    (vec![(1 % n as u32, 2 % n as u32), (l, l)], false),
+                ];
+                for (cells, simple) in shapes {
+                    let rings = Rings::new(&grid, &cells).unwrap();
+                    let all = rings.max_ring() + 1;
+                    let field = RingField::new(&grid, &rings, law, 0, all, Isa::Portable);
+                    let (padded, stride) = (grid.padded_cells(), grid.stride());
+                    let bound = if simple {
+                        padded + 24 * stride
+                    } else {
+                        2 * padded + 8 * stride
+                    };
+                    assert!(
+                        field.locations() <= bound,
+                        "n {n}, {cells:?}: {} locations for {padded} padded cells",
+                        field.locations()
+                    );
+                }
+            }
+        }
+    }
 }

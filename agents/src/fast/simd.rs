@@ -29,6 +29,8 @@ pub(crate) type RunFn = unsafe fn(out: *mut f64, ins: &[*const f64], n: usize, c
 pub enum Isa {
     /// `std::arch` AVX-512F kernels.
     Avx512,
+    /// TEMP
+    Avx512Asm,
     /// The portable kernel compiled with AVX2 enabled.
     Avx2,
     /// The portable kernel as the build targets it.
@@ -55,7 +57,7 @@ impl Isa {
         match self {
             Isa::Portable => true,
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            Isa::Avx512 | Isa::Avx512Asm => std::arch::is_x86_feature_detected!("avx512f"),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
             #[cfg(not(target_arch = "x86_64"))]
@@ -74,9 +76,15 @@ pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool)
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 if S == 0 => avx512_loads::<F, S>,
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 if transposed => avx512_rows::<F, S, true>,
+        Isa::Avx512 if transposed => avx512_rows::<F, S, true, false>,
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => avx512_rows::<F, S, false>,
+        Isa::Avx512 => avx512_rows::<F, S, false, false>,
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512Asm if S == 0 => avx512_loads::<F, S>,
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512Asm if transposed => avx512_rows::<F, S, true, true>,
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512Asm => avx512_rows::<F, S, false, true>,
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => avx2::<F, S>,
         _ => portable::<F, S>,
@@ -211,7 +219,7 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
 /// padded by that much, and only the run's own lanes are ever stored.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
+unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool, const A: bool>(
     out: *mut f64,
     ins: &[*const f64],
     n: usize,
@@ -247,6 +255,18 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
         ((0xffu16 << lo) & !(0xffu16 << hi)) as __mmask8
     };
     let shift = |di: isize, b: __m512d, c: __m512d| {
+        if A {
+            let o: __m512d;
+            // SAFETY: a register-only instruction of AVX-512F, which this function enables.
+            unsafe {
+                if di == 1 {
+                    std::arch::asm!("valignq {o}, {c}, {b}, 2", o = lateout(zmm_reg) o, c = in(zmm_reg) c, b = in(zmm_reg) b, options(pure, nomem, nostack));
+                } else {
+                    std::arch::asm!("valignq {o}, {c}, {b}, 4", o = lateout(zmm_reg) o, c = in(zmm_reg) c, b = in(zmm_reg) b, options(pure, nomem, nostack));
+                }
+            }
+            return o;
+        }
         let (b, c) = (_mm512_castpd_si512(b), _mm512_castpd_si512(c));
         _mm512_castsi512_pd(if di == 1 {
             _mm512_alignr_epi64::<2>(c, b)
@@ -272,6 +292,8 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
         let mut pending = [(0isize, _mm512_setzero_pd()); V];
         let mut held = 0;
         while t < n {
+            // Indexed (not iterated) so that `w` stays in registers.
+            #[allow(clippy::needless_range_loop)]
             for v in 1..=vs {
                 for r in 0..nrows {
                     w[v][r] = load(r, t + 8 * v as isize);
