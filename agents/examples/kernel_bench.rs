@@ -295,6 +295,7 @@ fn write_chart(path: &str, rows: &[Row]) -> Result<(), String> {
     chart
         .configure_mesh()
         .x_desc("cells (N x N)")
+        .x_label_formatter(&|x| format!("{}", *x as u64))
         .y_desc("ns per cell update")
         .draw()
         .map_err(|e| err(&e))?;

@@ -63,8 +63,10 @@ pub enum Command {
         /// Chunk compression of the log.
         #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
         compression: CompressionArg,
-        /// Compression level (0 = the library's default; zstd 1..=22, lz4 0..=16).
-        #[arg(long, default_value_t = 0)]
+        /// Compression level (0 = the library's default; zstd 1..=22, lz4 0..=16). The default,
+        /// zstd level 1, was picked from scripts/results/recording/compression.csv: nearly
+        /// lz4's write speed at a half to a sixth of its bytes.
+        #[arg(long, default_value_t = 1)]
         compression_level: u32,
         /// Who writes the log: a `swarm-recorder` process (writing overlaps computing) or the
         /// coordinator itself.

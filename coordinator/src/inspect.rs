@@ -98,9 +98,20 @@ pub fn export(
 }
 
 fn truncation_note(reader: &LogReader, last: u64) -> Option<String> {
-    reader.is_truncated().then(|| {
-        format!("{}: the log is truncated (its writer did not finish); the last complete step is {last}", reader.path().display())
-    })
+    if reader.is_truncated() {
+        return Some(format!(
+            "{}: the log is truncated (its writer did not finish); the last complete step is {last}",
+            reader.path().display()
+        ));
+    }
+    // A log closed without `finish` (its recorder lost its coordinator) is whole but partial.
+    match reader.info() {
+        Ok(info) if !info.finished => Some(format!(
+            "{}: the run that wrote this log did not finish it; the last complete step is {last}",
+            reader.path().display()
+        )),
+        _ => None,
+    }
 }
 
 /// Describes a log on `out`.
@@ -173,11 +184,20 @@ pub fn info(log: &Path, out: &mut dyn Write) -> Result<Option<String>> {
             c.topic, c.messages, c.bytes, c.message_encoding, schema, steps
         )?;
     }
-    Ok(info.truncated.then(|| {
-        format!(
-            "{}: the log is truncated; the last complete step is {:?}",
-            log.display(),
-            info.last_complete_step
-        )
-    }))
+    let last = info
+        .last_complete_step
+        .map_or("none".to_string(), |s| s.to_string());
+    Ok(if info.truncated {
+        Some(format!(
+            "{}: the log is truncated; the last complete step is {last}",
+            log.display()
+        ))
+    } else if !info.finished {
+        Some(format!(
+            "{}: the run that wrote this log did not finish it; the last complete step is {last}",
+            log.display()
+        ))
+    } else {
+        None
+    })
 }

@@ -189,7 +189,8 @@ enum Backend {
     Process(Box<swarm_recorder::process::RecorderProcess>),
 }
 
-/// A recorder process writes a state checkpoint every this many steps (and at the last).
+/// A state checkpoint is written every this many steps (and at the last); resume re-simulates
+/// at most this many steps from it.
 pub const CHECKPOINT_EVERY: u64 = 16;
 
 impl std::fmt::Debug for Recording {
@@ -277,9 +278,8 @@ impl Recording {
         }
     }
 
-    /// Records one completed step. `state` is asked for only when a checkpoint is due (the
-    /// chunk is about to close, every [`CHECKPOINT_EVERY`] steps for a recorder process, or
-    /// this is the `last` step of the run).
+    /// Records one completed step. `state` is asked for only when a checkpoint is due (every
+    /// [`CHECKPOINT_EVERY`] steps, and the `last` step of the run).
     pub fn step(
         &mut self,
         last: bool,
@@ -303,7 +303,9 @@ impl Recording {
                 if let Some(g) = ghosts {
                     w.write_ghosts(m, &g)?;
                 }
-                if last || w.chunk_due(m) {
+                // Checkpoints on a fixed cadence, not at every chunk close: at N = 1024 a step
+                // fills a chunk, and a 16 MiB state per step would double the log.
+                if last || m.is_multiple_of(CHECKPOINT_EVERY) {
                     w.write_state(&state())?;
                 }
                 w.end_step(m)?;

@@ -66,7 +66,7 @@ impl SweepPath {
 pub struct RingField {
     plan: Plan,
     grid: Grid,
-    /// Interleaved `x, y` per location, on 64-byte lines (see [`RingField::data`]).
+    /// Interleaved `x, y` per location, on 64-byte lines, padded (see `as_f64`).
     buf: Vec<Line>,
     /// A ring's targets before they are stored (rings that cannot be stored run by run).
     scratch: Vec<Line>,

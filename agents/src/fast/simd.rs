@@ -29,8 +29,6 @@ pub(crate) type RunFn = unsafe fn(out: *mut f64, ins: &[*const f64], n: usize, c
 pub enum Isa {
     /// `std::arch` AVX-512F kernels.
     Avx512,
-    /// TEMP
-    Avx512Asm,
     /// The portable kernel compiled with AVX2 enabled.
     Avx2,
     /// The portable kernel as the build targets it.
@@ -57,7 +55,7 @@ impl Isa {
         match self {
             Isa::Portable => true,
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 | Isa::Avx512Asm => std::arch::is_x86_feature_detected!("avx512f"),
+            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
             #[cfg(not(target_arch = "x86_64"))]
@@ -76,15 +74,9 @@ pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool)
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 if S == 0 => avx512_loads::<F, S>,
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 if transposed => avx512_rows::<F, S, true, false>,
+        Isa::Avx512 if transposed => avx512_rows::<F, S, true>,
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => avx512_rows::<F, S, false, false>,
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512Asm if S == 0 => avx512_loads::<F, S>,
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512Asm if transposed => avx512_rows::<F, S, true, true>,
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512Asm => avx512_rows::<F, S, false, true>,
+        Isa::Avx512 => avx512_rows::<F, S, false>,
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => avx2::<F, S>,
         _ => portable::<F, S>,
@@ -207,19 +199,21 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
     }
 }
 
-/// The AVX-512 kernel for laws with second neighbours (5 rows). Each storage row is placed so that equal columns share their 64-byte
-/// alignment across rows (see `plan`), so the kernel walks whole aligned vectors of 4 cells
-/// (the first and last masked) and reads every neighbour row as aligned vectors `B` (this
-/// one) and `C` (the next). A slot `dx = 0` along the row is `B`; `dx > 0` is `B` shifted by
-/// `dx` cells with `valignq` from `C`; `dx < 0` is an unaligned load. Unaligned loads cross a cache line
-/// and cost two, shifts compete with the adds for a port: right neighbours shifted and left
-/// ones loaded roughly balances the two. Each lane still adds its slots in order.
+/// The AVX-512 kernel for laws with second neighbours (5 rows). Each storage row is placed
+/// so that equal columns share their 64-byte alignment across rows (see `plan`), so the kernel
+/// walks whole aligned vectors of 4 cells (the first and last masked), two per iteration, and
+/// reads every neighbour row as aligned vectors `B` (this one) and `C` (the next). A slot
+/// `dx = 0` along the row is `B`, `dx > 0` is `B` shifted by `dx` cells from `C` (`valignq`;
+/// the compiler may turn this back into an unaligned load, which measured the same here),
+/// `dx < 0` an unaligned load. Each lane still adds its slots in order. Measured side by side,
+/// this is about 1.15x faster than the all-loads kernel for MI; for FNI it is not, so FNI uses
+/// [`avx512_loads`].
 ///
 /// The row vectors read up to 3 lines beyond a row's needed cells: the field and scratch are
 /// padded by that much, and only the run's own lanes are ever stored.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool, const A: bool>(
+unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
     out: *mut f64,
     ins: &[*const f64],
     n: usize,
@@ -255,18 +249,6 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool, const A: bo
         ((0xffu16 << lo) & !(0xffu16 << hi)) as __mmask8
     };
     let shift = |di: isize, b: __m512d, c: __m512d| {
-        if A {
-            let o: __m512d;
-            // SAFETY: a register-only instruction of AVX-512F, which this function enables.
-            unsafe {
-                if di == 1 {
-                    std::arch::asm!("valignq {o}, {c}, {b}, 2", o = lateout(zmm_reg) o, c = in(zmm_reg) c, b = in(zmm_reg) b, options(pure, nomem, nostack));
-                } else {
-                    std::arch::asm!("valignq {o}, {c}, {b}, 4", o = lateout(zmm_reg) o, c = in(zmm_reg) c, b = in(zmm_reg) b, options(pure, nomem, nostack));
-                }
-            }
-            return o;
-        }
         let (b, c) = (_mm512_castpd_si512(b), _mm512_castpd_si512(c));
         _mm512_castsi512_pd(if di == 1 {
             _mm512_alignr_epi64::<2>(c, b)
