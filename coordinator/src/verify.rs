@@ -52,6 +52,12 @@ pub fn verify(log: &Path) -> Result<Verdict> {
         );
     }
     let config = embedded_config(&reader)?;
+    if config.scenario.leaders.iter().any(|l| l.motion.is_live()) {
+        bail!(
+            "{}: a live run's displacements came from another process; verify re-simulates the scene's own motions and cannot check it",
+            log.display()
+        );
+    }
     let n = config.scenario.size;
     let mut engine = Engine::new(&config.scenario)?;
     let mut positions = Vec::new();
