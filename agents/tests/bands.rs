@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::scenario_strategy;
+use common::{engine_run, scenario_strategy};
 use proptest::prelude::*;
 use swarm_agents::band::{Assembler, BlockCore};
 use swarm_agents::{Engine, Scenario};
@@ -65,16 +65,6 @@ fn banded_run_with_states(
         ghosts.push(asm.ghost_positions(&ds));
     }
     (out, states, ghosts)
-}
-
-fn engine_run(s: &Scenario, steps: u64) -> Vec<Vec<f64>> {
-    let mut e = Engine::new(s).unwrap();
-    (0..steps)
-        .map(|_| {
-            e.advance();
-            e.positions()
-        })
-        .collect()
 }
 
 /// Bit-identical, or the first differing step, cell and owning agent.

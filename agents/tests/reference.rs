@@ -2,19 +2,9 @@
 
 mod common;
 
-use common::{law_strategy, leader_bound, scenario_strategy, slow_run, uniform};
+use common::{engine_run, law_strategy, leader_bound, scenario_strategy, slow_run, uniform};
 use proptest::prelude::*;
 use swarm_agents::{Engine, Law, LeaderSpec, Motion, Scenario};
-
-fn engine_run(s: &Scenario, steps: u64) -> Vec<Vec<f64>> {
-    let mut e = Engine::new(s).unwrap();
-    (0..steps)
-        .map(|_| {
-            e.advance();
-            e.positions()
-        })
-        .collect()
-}
 
 /// Positions agree to `1e-12` relative to the lattice scale; on failure names step and cell.
 fn assert_close(s: &Scenario, want: &[Vec<f64>], got: &[Vec<f64>]) -> Result<(), TestCaseError> {

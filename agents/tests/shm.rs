@@ -4,6 +4,9 @@
 //! Every test has its own service prefix, a watchdog that aborts the test binary instead of
 //! hanging (agents notice their parent is gone and exit), and reaps its children on drop.
 
+mod common;
+
+use common::{collect_run, engine_run};
 use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -61,53 +64,6 @@ fn options(file: &ScenarioFile, agents: usize, window: usize, collect: bool) -> 
         prefix: unique_prefix("test"),
         steps_override: None,
     }
-}
-
-fn engine_run(s: &Scenario, steps: u64) -> Vec<Vec<f64>> {
-    let mut e = Engine::new(s).unwrap();
-    (0..steps)
-        .map(|_| {
-            e.advance();
-            e.positions()
-        })
-        .collect()
-}
-
-/// Drives `link` through `1..=steps`, collecting every configuration.
-fn collect_run(
-    link: &mut dyn CoordinatorLink,
-    s: &Scenario,
-    agents: usize,
-    steps: u64,
-    window: u64,
-) -> Result<Vec<Vec<f64>>, DriveError> {
-    let mut asm = Assembler::new(s, agents).unwrap();
-    let engine = Engine::new(s).unwrap();
-    let mut out = Vec::new();
-    let opts = DriveOptions {
-        agents,
-        first: 1,
-        last: steps,
-        window,
-        collect: true,
-        hang_after: Duration::from_secs(30),
-    };
-    let done = drive(
-        link,
-        opts,
-        Some(&mut asm),
-        &mut |m| Ok(engine.prescribed(m)),
-        &mut |report, asm| {
-            let mut conf = Vec::new();
-            asm.expect("collected")
-                .positions_into(&report.ds, &mut conf);
-            out.push(conf);
-            Ok(())
-        },
-        &|| false,
-    )?;
-    assert_eq!(done, steps);
-    Ok(out)
 }
 
 fn shm_run(s: &Scenario, agents: usize, steps: u64, window: usize) -> Vec<Vec<f64>> {

@@ -2,13 +2,10 @@
 
 mod common;
 
-use common::scenario_strategy;
+use common::{collect_run, engine_run, scenario_strategy};
 use proptest::prelude::*;
-use std::time::Duration;
-use swarm_agents::band::Assembler;
 use swarm_agents::threads::ThreadsCoordinator;
-use swarm_agents::transport::{DriveOptions, drive};
-use swarm_agents::{Engine, Grid, Rings, Scenario};
+use swarm_agents::{Grid, Rings, Scenario};
 
 fn max_agents(s: &Scenario) -> usize {
     let depth = s.law.depth();
@@ -23,49 +20,13 @@ fn max_agents(s: &Scenario) -> usize {
 
 fn threads_run(s: &Scenario, agents: usize, steps: u64, window: u64) -> Vec<Vec<f64>> {
     let mut link = ThreadsCoordinator::spawn(s, agents, true, window as usize).unwrap();
-    let mut asm = Assembler::new(s, agents).unwrap();
-    let engine = Engine::new(s).unwrap();
-    let mut out = Vec::new();
-    let opts = DriveOptions {
-        agents,
-        first: 1,
-        last: steps,
-        window,
-        collect: true,
-        hang_after: Duration::from_secs(60),
-    };
-    let done = drive(
-        &mut link,
-        opts,
-        Some(&mut asm),
-        &mut |m| Ok(engine.prescribed(m)),
-        &mut |report, asm| {
-            let mut conf = Vec::new();
-            asm.expect("collected")
-                .positions_into(&report.ds, &mut conf);
-            out.push(conf);
-            Ok(())
-        },
-        &|| false,
-    )
-    .unwrap();
-    assert_eq!(done, steps);
+    let out = collect_run(&mut link, s, agents, steps, window).unwrap();
     let totals = link.join().unwrap();
     assert!(
         totals.iter().all(|t| t.steps == steps),
         "every agent ran every step: {totals:?}"
     );
     out
-}
-
-fn engine_run(s: &Scenario, steps: u64) -> Vec<Vec<f64>> {
-    let mut e = Engine::new(s).unwrap();
-    (0..steps)
-        .map(|_| {
-            e.advance();
-            e.positions()
-        })
-        .collect()
 }
 
 fn first_difference(s: &Scenario, want: &[Vec<f64>], got: &[Vec<f64>]) -> Option<String> {

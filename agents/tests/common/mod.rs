@@ -3,12 +3,16 @@
 //! Position form, hash-free dense arrays over the padded frame, rings found by brute force,
 //! the fictitious boundary updated by the paper's own vertex and side rules (V_f1 then V_f2),
 //! superposition done by running each set's history on its own. It shares no code with the
-//! engine beyond the input types.
+//! engine beyond the input types. Below it, [`engine_run`] and [`collect_run`]: the engine's and
+//! a driven transport's configurations, shared by the test files that compare paths.
 
 #![allow(dead_code, missing_debug_implementations)]
 
 use proptest::prelude::*;
-use swarm_agents::{Law, LeaderSpec, Motion, Scenario};
+use std::time::Duration;
+use swarm_agents::band::Assembler;
+use swarm_agents::transport::{CoordinatorLink, DriveError, DriveOptions, drive};
+use swarm_agents::{Engine, Law, LeaderSpec, Motion, Scenario};
 
 /// Positions of every cell of the padded frame (true and fictitious) of one history.
 #[derive(Clone)]
@@ -281,4 +285,52 @@ pub fn scenario_strategy() -> impl Strategy<Value = (Scenario, u64)> {
                 steps,
             )
         })
+}
+
+/// The engine's configurations `C(1)..C(steps)`: what every other path is held against.
+pub fn engine_run(s: &Scenario, steps: u64) -> Vec<Vec<f64>> {
+    let mut e = Engine::new(s).unwrap();
+    (0..steps)
+        .map(|_| {
+            e.advance();
+            e.positions()
+        })
+        .collect()
+}
+
+/// Drives `link` through `1..=steps`, collecting every configuration.
+pub fn collect_run(
+    link: &mut dyn CoordinatorLink,
+    s: &Scenario,
+    agents: usize,
+    steps: u64,
+    window: u64,
+) -> Result<Vec<Vec<f64>>, DriveError> {
+    let mut asm = Assembler::new(s, agents).unwrap();
+    let engine = Engine::new(s).unwrap();
+    let mut out = Vec::new();
+    let opts = DriveOptions {
+        agents,
+        first: 1,
+        last: steps,
+        window,
+        collect: true,
+        hang_after: Duration::from_secs(30),
+    };
+    let done = drive(
+        link,
+        opts,
+        Some(&mut asm),
+        &mut |m| Ok(engine.prescribed(m)),
+        &mut |report, asm| {
+            let mut conf = Vec::new();
+            asm.expect("collected")
+                .positions_into(&report.ds, &mut conf);
+            out.push(conf);
+            Ok(())
+        },
+        &|| false,
+    )?;
+    assert_eq!(done, steps);
+    Ok(out)
 }
