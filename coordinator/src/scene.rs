@@ -19,6 +19,13 @@
 //! virtual = false         # also record virtual configurations V0..VR of every step
 //! ghosts = false          # also record the fictitious cells
 //! step_ns = 10000000      # nominal step duration for log time, default 10 ms
+//! every = 1               # record every k-th step (k > 1 is approximate: decimation)
+//! quantum = 1e-6          # round recorded positions to a power of two <= quantum (lossy)
+//!
+//! [approximate]           # optional; every mode is off unless set, and a run using one says so
+//! precision = "f32"       # "f64" (default) | "f32": state held and computed in f32
+//! truncate = 1e-9         # end a step's sweep after the first ring that changed less than this
+//! halo_delay = 2          # stale halos: agents use their neighbours' rings from k steps back
 //! ```
 //!
 //! Motions (`d(m)` is the set's displacement after step `m`, in lattice units):
@@ -60,7 +67,7 @@ use std::path::{Path, PathBuf};
 pub use error::SceneError;
 
 /// What a run records besides the true cells' positions at every step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RecordOptions {
     /// Also record the virtual configurations `V0..VR` of every step (`virtual` in the file).
     pub virtual_configs: bool,
@@ -68,6 +75,106 @@ pub struct RecordOptions {
     pub ghosts: bool,
     /// Nominal duration of one step in the log's time base, nanoseconds (> 0).
     pub step_ns: u64,
+    /// Record every this many steps (1 = every step; more is decimation, approximate). The
+    /// last step of a run is always recorded.
+    pub every: u64,
+    /// Round recorded positions to multiples of this power of two (lossy, approximate).
+    pub quantum: Option<f64>,
+}
+
+impl RecordOptions {
+    /// What makes the recording approximate, for the log header and the summary.
+    pub fn approximations(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if self.every > 1 {
+            out.push(format!("recording decimation: every {} steps", self.every));
+        }
+        if let Some(q) = self.quantum {
+            out.push(format!("recorded positions quantised to {q:e}"));
+        }
+        out
+    }
+
+    /// Rounds positions (or any recorded coordinates) to the quantum, if there is one.
+    pub fn quantise(&self, values: &mut [f64]) {
+        if let Some(q) = self.quantum {
+            for v in values {
+                *v = (*v / q).round() * q;
+            }
+        }
+    }
+}
+
+/// The largest power of two not above `q` (finite, > 0): multiples of it have zero low
+/// mantissa bits, which is what lets quantised positions compress.
+pub fn power_of_two_at_most(q: f64) -> f64 {
+    let p = 2f64.powi(q.log2().floor() as i32);
+    if p > q { p / 2.0 } else { p }
+}
+
+/// Approximate modes of the law's computation (all off by default; see README "Approximate
+/// modes"). A run using any of them records that it is approximate.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ApproxOptions {
+    /// Hold and compute the state in `f32`.
+    pub f32: bool,
+    /// End a history's sweep after the first ring whose largest change this step is below this.
+    pub truncate: Option<f64>,
+    /// Stale halos: agents use their neighbours' rings from this many steps back (0 = exact).
+    pub halo_delay: u32,
+}
+
+/// The largest `halo_delay`.
+pub const MAX_HALO_DELAY: u32 = 64;
+
+impl ApproxOptions {
+    /// Whether the exact law is computed.
+    pub fn is_exact(&self) -> bool {
+        !self.f32 && self.truncate.is_none() && self.halo_delay == 0
+    }
+
+    /// Whether the single-process approximate engine computes this (f32 or truncation).
+    pub fn needs_approx_engine(&self) -> bool {
+        self.f32 || self.truncate.is_some()
+    }
+
+    /// What makes the computation approximate, for the log header and the summary.
+    pub fn approximations(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if self.f32 {
+            out.push("f32 state".to_owned());
+        }
+        if let Some(t) = self.truncate {
+            out.push(format!("ring truncation below {t:e}"));
+        }
+        if self.halo_delay > 0 {
+            out.push(format!("stale halos: {} steps", self.halo_delay));
+        }
+        out
+    }
+
+    /// Checks that the modes fit together; the message names the offending setting.
+    pub fn check(&self) -> Result<(), String> {
+        if let Some(t) = self.truncate
+            && !(t.is_finite() && t > 0.0)
+        {
+            return Err(format!("truncate must be a finite tolerance > 0 (got {t})"));
+        }
+        if self.halo_delay > MAX_HALO_DELAY {
+            return Err(format!(
+                "halo_delay must be at most {MAX_HALO_DELAY} steps (got {})",
+                self.halo_delay
+            ));
+        }
+        if self.halo_delay > 0 && self.needs_approx_engine() {
+            return Err(
+                "halo_delay runs in agents on f64 state; precision = \"f32\" and \
+                        truncate run in one process: choose one"
+                    .to_owned(),
+            );
+        }
+        Ok(())
+    }
 }
 
 impl Default for RecordOptions {
@@ -77,6 +184,8 @@ impl Default for RecordOptions {
             virtual_configs: false,
             ghosts: false,
             step_ns: 10_000_000,
+            every: 1,
+            quantum: None,
         }
     }
 }
@@ -96,6 +205,17 @@ pub struct RunConfig {
     pub steps: u64,
     /// What to record.
     pub record: RecordOptions,
+    /// Approximate modes (exact by default).
+    pub approx: ApproxOptions,
+}
+
+impl RunConfig {
+    /// Everything approximate about a run of this scene; empty for an exact run.
+    pub fn approximations(&self) -> Vec<String> {
+        let mut out = self.approx.approximations();
+        out.extend(self.record.approximations());
+        out
+    }
 }
 
 /// Resources a run may use.

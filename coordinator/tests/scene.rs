@@ -636,46 +636,80 @@ fn waypoints_need_exactly_one_source() {
 #[test]
 fn uniform_displacement_overflows() {
     let text = moving("{ kind = \"uniform\", speed = 1e308, direction = [1, 0] }");
-    // d(1) = 1e308, d(2) = 2e308 = inf.
     rejects_at(
         &text,
         "{ kind",
         0,
         "leaders[0].motion",
-        &["not finite at step 2", "inf"],
+        &["exceeds 1.099511627776e12 cells at step 1", "1e308"],
     );
-    // Held from step 1: fine for any number of steps.
-    let held = moving("{ kind = \"uniform\", speed = 1e308, direction = [1, 0], until = 1 }");
-    assert!(parse(&held).is_ok());
+    // Held at step 0 (never moves): fine for any number of steps.
+    let held = moving("{ kind = \"uniform\", speed = 1e308, direction = [1, 0], until = 0 }");
+    assert!(parse(&held.replace("steps = 10", "steps = 1000000000")).is_ok());
+}
+
+#[test]
+fn uniform_displacement_leaves_the_range_at_the_right_step() {
+    // d(k) = 1e11 k exceeds 2^40 = 1.0995e12 first at k = 11.
+    let text = moving("{ kind = \"uniform\", speed = 1e11, direction = [1, 0] }");
+    assert!(parse(&text).is_ok());
+    rejects_at(
+        &text.replace("steps = 10", "steps = 20"),
+        "{ kind",
+        0,
+        "leaders[0].motion",
+        &["exceeds", "at step 11 ", "d = [1.1e12, 0e0]"],
+    );
 }
 
 #[test]
 fn accelerated_displacement_overflows() {
     let text = moving("{ kind = \"accelerated\", v0 = 0, a = 1e307, direction = [0, -1] }")
         .replace("steps = 10", "steps = 100");
-    // d(k) = 5e306 k^2 exceeds f64::MAX (1.8e308) first at k = 6.
     rejects_at(
         &text,
         "{ kind",
         0,
         "leaders[0].motion",
-        &["not finite at step 6"],
+        &["exceeds", "at step 1 "],
     );
 }
 
 #[test]
+fn decelerating_leader_is_checked_on_both_sides_of_its_turn() {
+    // s(k) = k - 5e8 k^2: at most 5e-10 near k = 0, then below -2^40 from k = 47 on
+    // (5e8 * 46^2 = 1.058e12 < 1.0995e12 < 5e8 * 47^2 = 1.1045e12).
+    let text = moving("{ kind = \"accelerated\", v0 = 1, a = -1e9, direction = [1, 0] }");
+    assert!(parse(&text.replace("steps = 10", "steps = 46")).is_ok());
+    rejects_at(
+        &text.replace("steps = 10", "steps = 1000"),
+        "{ kind",
+        0,
+        "leaders[0].motion",
+        &["at step 47 "],
+    );
+    // A turn above the range: s(k) = 1e12 k - k^2 / 2 exceeds 2^40 at k = 2, before its peak.
+    let high = moving("{ kind = \"accelerated\", v0 = 1e12, a = -1, direction = [1, 0] }");
+    rejects_at(&high, "{ kind", 0, "leaders[0].motion", &["at step 2 "]);
+}
+
+#[test]
 fn waypoint_displacement_overflows() {
-    // Between +1e308 and -1e308 the interpolation's difference overflows.
+    // Between +1e308 and -1e308 the interpolation's difference overflows; the first point
+    // is already out of range.
     let text = moving("{ kind = \"waypoints\", points = [[1, 1e308, 0], [4, -1e308, 0]] }");
     rejects_at(
         &text,
         "{ kind",
         0,
         "leaders[0].motion",
-        &["not finite at step 2"],
+        &["exceeds", "at step 1 "],
     );
-    // The same points over one step never reach the overflowing stretch.
-    assert!(parse(&text.replace("steps = 10", "steps = 1")).is_ok());
+    // Interpolated out of range between two points: 1e12 + (2e12 - 1e12) / 3 at step 2.
+    let between = moving("{ kind = \"waypoints\", points = [[1, 1e12, 0], [4, 2e12, 0]] }");
+    rejects_at(&between, "{ kind", 0, "leaders[0].motion", &["at step 2 "]);
+    // The same points over one step never leave the range.
+    assert!(parse(&between.replace("steps = 10", "steps = 1")).is_ok());
 }
 
 #[test]
@@ -830,7 +864,9 @@ fn record_defaults_and_values() {
         RecordOptions {
             virtual_configs: false,
             ghosts: false,
-            step_ns: 10_000_000
+            step_ns: 10_000_000,
+            every: 1,
+            quantum: None,
         }
     );
     let partial = format!("{bare}[record]\nghosts = true\n");
@@ -847,7 +883,8 @@ fn record_defaults_and_values() {
         RecordOptions {
             virtual_configs: true,
             ghosts: true,
-            step_ns: 1000
+            step_ns: 1000,
+            ..defaults
         }
     );
 }
@@ -982,4 +1019,108 @@ fn missing_scene_file() {
     let e = load(&path, &UNLIMITED).unwrap_err();
     assert_eq!((e.path.as_path(), e.line), (path.as_path(), None));
     assert!(e.to_string().contains("cannot read the scene file"), "{e}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Approximate modes and lossy recording
+
+/// The 5 x 5 scene with `tables` appended.
+fn with_tables(tables: &str) -> String {
+    format!("{}\n{tables}", leader_scene())
+}
+
+fn leader_scene() -> String {
+    scene(&leader("cells = [[0, 0]]"))
+}
+
+#[test]
+fn approximate_modes_are_off_by_default() {
+    let config = parse(&leader_scene()).unwrap();
+    assert!(config.approx.is_exact());
+    assert_eq!(config.record.every, 1);
+    assert_eq!(config.record.quantum, None);
+    assert!(config.approximations().is_empty());
+}
+
+#[test]
+fn approximate_modes_are_read_and_named() {
+    let config = parse(&with_tables(
+        "[approximate]\nprecision = \"f32\"\ntruncate = 1e-9\n[record]\nevery = 4\nquantum = 1e-6\n",
+    ))
+    .unwrap();
+    assert!(config.approx.f32);
+    assert_eq!(config.approx.truncate, Some(1e-9));
+    assert_eq!(config.record.every, 4);
+    // Rounded down to a power of two: 2^-20 = 9.5367e-7 <= 1e-6 < 2^-19.
+    assert_eq!(config.record.quantum, Some(2f64.powi(-20)));
+    let names = config.approximations().join("; ");
+    for word in ["f32", "truncation below 1e-9", "every 4 steps", "quantised"] {
+        assert!(names.contains(word), "`{word}` not in `{names}`");
+    }
+    let delayed = parse(&with_tables("[approximate]\nhalo_delay = 3\n")).unwrap();
+    assert_eq!(delayed.approx.halo_delay, 3);
+    assert!(delayed.approximations()[0].contains("stale halos: 3 steps"));
+}
+
+#[test]
+fn unknown_precision() {
+    let text = with_tables("[approximate]\nprecision = \"f16\"\n");
+    rejects_at(
+        &text,
+        "\"f16\"",
+        0,
+        "approximate.precision",
+        &["unknown precision \"f16\""],
+    );
+}
+
+#[test]
+fn truncation_tolerance_must_be_positive() {
+    for bad in ["0.0", "-1e-9", "nan", "inf"] {
+        let text = with_tables(&format!("[approximate]\ntruncate = {bad}\n"));
+        rejects_at(
+            &text,
+            bad,
+            0,
+            "approximate.truncate",
+            &["finite tolerance > 0"],
+        );
+    }
+}
+
+#[test]
+fn halo_delay_range() {
+    for bad in ["-1", "65", "1000000000000"] {
+        let text = with_tables(&format!("[approximate]\nhalo_delay = {bad}\n"));
+        rejects_at(&text, bad, 0, "approximate.halo_delay", &["from 0 to 64"]);
+    }
+}
+
+#[test]
+fn halo_delay_does_not_combine_with_f32() {
+    let text = with_tables("[approximate]\nprecision = \"f32\"\nhalo_delay = 2\n");
+    rejects_at(
+        &text,
+        "2\n",
+        text.matches("2\n").count() - 1,
+        "approximate.halo_delay",
+        &["choose one"],
+    );
+}
+
+#[test]
+fn recording_decimation_and_quantum_must_be_positive() {
+    let text = with_tables("[record]\nevery = 0\n");
+    let last = text.matches("0\n").count() - 1;
+    rejects_at(&text, "0\n", last, "record.every", &[">= 1 (got 0)"]);
+    let text = with_tables("[record]\nquantum = -0.5\n");
+    rejects_at(&text, "-0.5", 0, "record.quantum", &["> 0", "-0.5"]);
+}
+
+#[test]
+fn approximate_engine_records_no_ghosts() {
+    let text = with_tables("[approximate]\ntruncate = 1e-6\n[record]\nghosts = true\n");
+    let e = reject(&text);
+    assert_eq!(e.field.as_deref(), Some("record.ghosts"));
+    assert!(e.to_string().contains("exact engine only"), "{e}");
 }

@@ -25,6 +25,7 @@ pub(super) struct RawScene {
     /// Optional here so that a missing list gets the same message as an empty one.
     pub leaders: Option<Spanned<Vec<Spanned<RawLeader>>>>,
     pub record: Option<RawRecord>,
+    pub approximate: Option<RawApproximate>,
 }
 
 /// `law = "fni"` or `law = { first = .., second = .. }`.
@@ -97,4 +98,15 @@ pub(super) struct RawRecord {
     pub virtual_configs: Option<bool>,
     pub ghosts: Option<bool>,
     pub step_ns: Option<Spanned<i64>>,
+    pub every: Option<Spanned<i64>>,
+    pub quantum: Option<Spanned<f64>>,
+}
+
+/// The optional `[approximate]` table.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawApproximate {
+    pub precision: Option<Spanned<String>>,
+    pub truncate: Option<Spanned<f64>>,
+    pub halo_delay: Option<Spanned<i64>>,
 }

@@ -13,8 +13,8 @@ use swarm_agents::{Cell, Engine, Grid, Law, LeaderSpec, ModelError, Motion, Scen
 use toml::Spanned;
 
 use super::error::{SceneError, Source};
-use super::raw::{IntPairs, RawLaw, RawLeader, RawMotion, RawRecord, RawScene};
-use super::{Limits, RecordOptions, RunConfig, waypoints};
+use super::raw::{IntPairs, RawApproximate, RawLaw, RawLeader, RawMotion, RawRecord, RawScene};
+use super::{ApproxOptions, Limits, MAX_HALO_DELAY, RecordOptions, RunConfig, waypoints};
 
 pub(super) fn validate(
     raw: RawScene,
@@ -30,6 +30,20 @@ pub(super) fn validate(
     let size = grid.size();
     let steps = non_negative(&raw.steps, "steps", src)?;
     let record = record(raw.record.as_ref(), src)?;
+    let approx = approximate(raw.approximate.as_ref(), src)?;
+    if approx.needs_approx_engine() && (record.virtual_configs || record.ghosts) {
+        let field = if record.virtual_configs {
+            "record.virtual"
+        } else {
+            "record.ghosts"
+        };
+        return Err(src.error(
+            None,
+            Some(field.into()),
+            "virtual configurations and ghosts are recorded by the exact engine only, not with \
+             precision = \"f32\" or truncate",
+        ));
+    }
 
     let entries = match &raw.leaders {
         Some(list) if list.get_ref().is_empty() => {
@@ -72,14 +86,20 @@ pub(super) fn validate(
             }
         }
         let motion = motion(set, &entry.get_ref().motion, src)?;
-        if let Some(m) = first_non_finite(&motion, steps) {
+        if let Some(m) = first_out_of_range(&motion, steps) {
             let d = motion.displacement(m);
+            let what = if d[0].is_finite() && d[1].is_finite() {
+                format!("exceeds {MAX_DISPLACEMENT:e} cells")
+            } else {
+                "is not finite".to_owned()
+            };
             return Err(src.at(
                 entry.get_ref().motion.span(),
                 &format!("leaders[{set}].motion"),
                 format!(
-                    "the displacement is not finite at step {m} (d = [{}, {}]); it must stay \
-                     finite for all {steps} steps",
+                    "the displacement {what} at step {m} (d = [{:e}, {:e}]); it must stay \
+                     finite and within {MAX_DISPLACEMENT:e} cells for all {steps} steps (f64 \
+                     positions lose sub-cell resolution beyond)",
                     d[0], d[1]
                 ),
             ));
@@ -94,6 +114,7 @@ pub(super) fn validate(
         scenario: Scenario { size, law, leaders },
         steps,
         record,
+        approx,
     })
 }
 
@@ -181,6 +202,79 @@ fn record(raw: Option<&RawRecord>, src: &Source<'_>) -> Result<RecordOptions, Sc
                     format!("step_ns must be a positive number of nanoseconds (got {value})"),
                 )
             })?;
+    }
+    if let Some(every) = &raw.every {
+        let value = *every.get_ref();
+        options.every = u64::try_from(value)
+            .ok()
+            .filter(|&k| k > 0)
+            .ok_or_else(|| {
+                src.at(
+                    every.span(),
+                    "record.every",
+                    format!("every must be a whole number of steps >= 1 (got {value})"),
+                )
+            })?;
+    }
+    if let Some(q) = &raw.quantum {
+        let value = *q.get_ref();
+        if !(value.is_finite() && value > 0.0) {
+            return Err(src.at(
+                q.span(),
+                "record.quantum",
+                format!("quantum must be a finite length > 0, in cells (got {value})"),
+            ));
+        }
+        options.quantum = Some(super::power_of_two_at_most(value));
+    }
+    Ok(options)
+}
+
+fn approximate(
+    raw: Option<&RawApproximate>,
+    src: &Source<'_>,
+) -> Result<ApproxOptions, SceneError> {
+    let mut options = ApproxOptions::default();
+    let Some(raw) = raw else {
+        return Ok(options);
+    };
+    if let Some(p) = &raw.precision {
+        options.f32 = match p.get_ref().as_str() {
+            "f64" => false,
+            "f32" => true,
+            other => {
+                return Err(src.at(
+                    p.span(),
+                    "approximate.precision",
+                    format!("unknown precision \"{other}\" (expected \"f64\" or \"f32\")"),
+                ));
+            }
+        };
+    }
+    if let Some(t) = &raw.truncate {
+        options.truncate = Some(*t.get_ref());
+        if let Err(message) = options.check() {
+            return Err(src.at(t.span(), "approximate.truncate", message));
+        }
+    }
+    if let Some(k) = &raw.halo_delay {
+        let value = *k.get_ref();
+        options.halo_delay = u32::try_from(value)
+            .ok()
+            .filter(|&k| k <= MAX_HALO_DELAY)
+            .ok_or_else(|| {
+                src.at(
+                    k.span(),
+                    "approximate.halo_delay",
+                    format!(
+                        "halo_delay must be a whole number of steps from 0 to {MAX_HALO_DELAY} \
+                         (got {value})"
+                    ),
+                )
+            })?;
+        if let Err(message) = options.check() {
+            return Err(src.at(k.span(), "approximate.halo_delay", message));
+        }
     }
     Ok(options)
 }
@@ -639,21 +733,45 @@ fn values(n: usize) -> String {
     }
 }
 
-/// The first step `m` in `0..=steps` whose displacement `d(m)` has a non-finite component, as
-/// the engine would compute it (with [`Motion::displacement`]).
+/// Leader displacements must stay within this many cells (2^40, about 1.1e12): beyond it f64
+/// positions resolve less than 2^-12 of a cell, and the centroid sums stay far from overflow
+/// (at most 24 terms of it, times 16 superposed sets).
+pub const MAX_DISPLACEMENT: f64 = (1u64 << 40) as f64;
+
+/// Whether `d` is out of range: a non-finite component or a component beyond
+/// [`MAX_DISPLACEMENT`].
+fn out_of_range(d: [f64; 2]) -> bool {
+    !(d[0].abs() <= MAX_DISPLACEMENT && d[1].abs() <= MAX_DISPLACEMENT)
+}
+
+/// The first step `m` in `0..=steps` whose displacement `d(m)` is [`out_of_range`], as the
+/// engine would compute it (with [`Motion::displacement`]).
 ///
-/// Evaluating every step would cost as much as the run's own evaluations; instead this uses that
-/// on each stretch below, every component of `d(m)` is a monotone function of `m` built from
-/// monotone floating-point operations, so once it overflows it stays overflowed and the bad steps
-/// form a suffix of the stretch, found by bisection:
-/// - uniform and accelerated motions, over `0..=steps` (`k = min(m, until)` is monotone; with
-///   `a < 0` the two terms have opposite signs and their sum cannot overflow while both are
-///   finite);
-/// - waypoints, over the steps strictly between two points (`prev + (d - prev) * f` with `f`
-///   increasing); the points themselves and the held value are finite (`Motion::waypoints`).
-fn first_non_finite(motion: &Motion, steps: u64) -> Option<u64> {
+/// Evaluating every step would cost as much as the run's own evaluations; instead this splits
+/// `0..=steps` into stretches on each of which the bad steps form a suffix, and bisects:
+/// - uniform motions and accelerated ones with `a >= 0`: `|d(m)|` is non-decreasing in `m`
+///   (`k = min(m, until)` is monotone, the operations are monotone, and once a component
+///   overflows it stays overflowed);
+/// - accelerated with `a < 0`: `s(k)` rises up to `k* = floor(v0 / |a| + 1/2)` and falls after
+///   it, through zero, without bound; so the bad steps of `0..=k*` are a suffix, and those
+///   after `k*` too (there `|s|` stays below `s(k*)` until `s` falls under `-s(k*)`);
+/// - waypoints, segment by segment (`prev + (d - prev) * f` with `f` increasing): `|d|` is
+///   convex along a segment and its start is good (it was checked as the previous segment's
+///   end), so its bad steps are a suffix; the held value after the last point is the point's.
+fn first_out_of_range(motion: &Motion, steps: u64) -> Option<u64> {
     match motion {
         Motion::Live => None,
+        Motion::Accelerated { v0, a, until, .. } if *a < 0.0 => {
+            let peak = (v0 / -a + 0.5).floor();
+            // Beyond `until` the displacement is held, so the split only matters before it.
+            let peak = if peak >= steps as f64 {
+                steps
+            } else {
+                peak as u64
+            };
+            let peak = until.map_or(peak, |u| peak.min(u));
+            first_in_suffix(motion, 0, peak).or_else(|| first_in_suffix(motion, peak + 1, steps))
+        }
         Motion::Uniform { .. } | Motion::Accelerated { .. } => first_in_suffix(motion, 0, steps),
         Motion::Waypoints { points } => {
             let mut prev = 0u64;
@@ -661,7 +779,7 @@ fn first_non_finite(motion: &Motion, steps: u64) -> Option<u64> {
                 if prev >= steps {
                     break;
                 }
-                if let Some(m) = first_in_suffix(motion, prev + 1, (step - 1).min(steps)) {
+                if let Some(m) = first_in_suffix(motion, prev + 1, step.min(steps)) {
                     return Some(m);
                 }
                 prev = step;
@@ -673,10 +791,7 @@ fn first_non_finite(motion: &Motion, steps: u64) -> Option<u64> {
 
 /// The first bad step in `lo..=hi`, given that the bad steps there form a suffix.
 fn first_in_suffix(motion: &Motion, lo: u64, hi: u64) -> Option<u64> {
-    let bad = |m: u64| {
-        let d = motion.displacement(m);
-        !(d[0].is_finite() && d[1].is_finite())
-    };
+    let bad = |m: u64| out_of_range(motion.displacement(m));
     if lo > hi || !bad(hi) {
         return None;
     }
