@@ -11,8 +11,8 @@
 //! | `<prefix>/rec/wake-coord` | event | recorder → coordinator |
 //!
 //! **Back-pressure without spinning.** Before it sends anything of step `m`, the coordinator
-//! waits (blocked on its wake-up event) until the recorder has acknowledged step
-//! `m - REC_DEPTH`; the wait is reported as back-pressure in the run summary. Nothing is ever
+//! waits (blocked on its wake-up event) until the recorder has acknowledged the `REC_DEPTH`-th
+//! last step it ended (`m - REC_DEPTH` when every step is recorded); the wait is reported as back-pressure in the run summary. Nothing is ever
 //! dropped: the slice service is lossless and never holds more than `REC_DEPTH` steps.
 //!
 //! **Messages of a step**, each a slice with a header naming its kind: optional virtual
@@ -201,6 +201,8 @@ pub struct RecorderProcess {
     wake_rec: Notifier<Svc>,
     listener: Listener<Svc>,
     acked: Option<u64>,
+    /// The last [`REC_DEPTH`] steps ended, oldest first (decimated runs skip steps).
+    ended: std::collections::VecDeque<u64>,
     /// Why the recorder is gone, once it is.
     died: Option<String>,
     out: PathBuf,
@@ -291,6 +293,7 @@ impl RecorderProcess {
             wake_rec,
             listener,
             acked: None,
+            ended: std::collections::VecDeque::with_capacity(REC_DEPTH as usize),
             died: None,
             out: opts.out.clone(),
             header_file,
@@ -375,8 +378,10 @@ impl RecorderProcess {
 
     fn send(&mut self, header: RecHeader, parts: &[&[f64]]) -> Result<(), RecordError> {
         self.check_alive()?;
-        if header.step >= REC_DEPTH && header.kind != kind::FINISH {
-            self.wait_acked(header.step - REC_DEPTH)?;
+        // At most REC_DEPTH steps in flight: the REC_DEPTH-th last step ended must be written.
+        if header.kind != kind::FINISH && self.ended.len() == REC_DEPTH as usize {
+            let oldest = self.ended[0];
+            self.wait_acked(oldest)?;
         }
         let len: usize = parts.iter().map(|p| p.len()).sum::<usize>().max(1);
         let sample = self
@@ -486,7 +491,12 @@ impl RecorderProcess {
                 ..RecHeader::default()
             },
             &[],
-        )
+        )?;
+        if self.ended.len() == REC_DEPTH as usize {
+            self.ended.pop_front();
+        }
+        self.ended.push_back(step);
+        Ok(())
     }
 
     /// Finishes the log and waits for the recorder to exit; returns the file's size.

@@ -832,14 +832,14 @@ mod tests {
     /// The literal definition: every step from 0 to `steps`.
     fn brute(motion: &Motion, steps: u64) -> Option<u64> {
         (0..=steps).find(|&m| {
-            let d = motion.displacement(m);
-            !(d[0].is_finite() && d[1].is_finite())
+            out_of_range(motion.displacement(m))
         })
     }
 
     #[test]
     fn bisection_agrees_with_evaluating_every_step() {
         let big = f64::MAX;
+        let lim = MAX_DISPLACEMENT;
         let motions = [
             Motion::uniform(big / 7.0, [1.0, 0.0], None).unwrap(),
             Motion::uniform(big / 7.0, [1.0, -1.0], Some(9)).unwrap(),
@@ -853,18 +853,26 @@ mod tests {
             Motion::waypoints(vec![(2, [1.0, 0.0]), (12, [big, -big]), (15, [big, big])]).unwrap(),
             Motion::waypoints(vec![(1, [big, big]), (2, [-big, -big])]).unwrap(),
             Motion::Live,
+            // Near the range rather than near overflow, including a leader that turns back.
+            Motion::uniform(lim / 7.0, [1.0, 0.0], None).unwrap(),
+            Motion::accelerated(lim / 3.0, -lim / 10.0, [0.0, -1.0], None).unwrap(),
+            Motion::accelerated(lim / 30.0, -lim / 90.0, [1.0, 2.0], Some(12)).unwrap(),
+            Motion::accelerated(1.0, -lim / 100.0, [1.0, 0.0], None).unwrap(),
+            Motion::accelerated(lim / 2.0, -lim / 5.0, [1.0, 0.0], Some(20)).unwrap(),
+            Motion::waypoints(vec![(3, [lim / 2.0, 0.0]), (9, [2.0 * lim, 0.0])]).unwrap(),
+            Motion::waypoints(vec![(4, [3.0 * lim, 0.0]), (8, [-3.0 * lim, 0.0])]).unwrap(),
         ];
         for motion in &motions {
             for steps in 0..25 {
                 assert_eq!(
-                    first_non_finite(motion, steps),
+                    first_out_of_range(motion, steps),
                     brute(motion, steps),
                     "{motion:?} over {steps} steps"
                 );
             }
         }
         // The cases above do overflow somewhere (the test compares something).
-        assert!(motions.iter().filter(|m| brute(m, 24).is_some()).count() >= 6);
+        assert!(motions.iter().filter(|m| brute(m, 24).is_some()).count() >= 12);
     }
 
     #[test]
