@@ -21,10 +21,31 @@
 //!
 //! Every message is, set by set, the `x` then the `y` displacements of its rings' cells in ring
 //! order (row-major within a ring).
+//!
+//! ## Stale halos (an approximate mode)
+//!
+//! A halo delay `k` ([`BlockCore::set_halo_delay`], 0 by default, at most [`MAX_HALO_DELAY`])
+//! models communication delay between decentralised controllers. At step `m`, agent `b` applies
+//! - in 1., the outer neighbour's message of step `m - 1 - k` ([`BlockCore::outer_halo_step`]),
+//! - in 3., the inner neighbour's message of step `m - k` ([`BlockCore::inner_halo_step`]);
+//!
+//! when that step is below 1 nothing is applied and the halo rings keep their step-0 values
+//! (zero displacement, the reference configuration). The other phases are unchanged, so in 2.
+//! fictitious cells take their sources' values *as this agent holds them*: step `m - 1` for its
+//! own rings, step `m - 1 - k` for both halos (the inner halo still holds what was applied at
+//! step `m - 1`), and ghosts sourced in the inner halo keep that value through the sweep even
+//! though the inner halo is refreshed in 3. Neighbours still send every step; the transport's
+//! buffers are the delay queue (each holds up to `window + k + 2` messages), so an agent no
+//! longer waits for its inner neighbour's step `m`, and neighbours may run up to `k + 1` steps
+//! apart. With `k = 0` this is the exact law above.
 
 use crate::fast::{Isa, RingField};
 use crate::lattice::{Grid, Rings};
 use crate::{ModelError, Scenario};
+
+/// The largest halo delay (steps) [`BlockCore::set_halo_delay`] accepts; transports size their
+/// buffers from the delay actually used, so this only bounds what they must be able to hold.
+pub const MAX_HALO_DELAY: u32 = 64;
 
 /// Ring bounds of one history: band `k` is rings `bounds[k]..bounds[k + 1]`.
 pub type Bounds = Vec<usize>;
@@ -75,6 +96,8 @@ pub struct BlockCore {
     depth: usize,
     histories: Vec<BandHistory>,
     step: u64,
+    /// Steps by which halos are late (0: the exact law); see the module docs.
+    halo_delay: u32,
 }
 
 impl BlockCore {
@@ -112,7 +135,41 @@ impl BlockCore {
             depth,
             histories,
             step: 0,
+            halo_delay: 0,
         })
+    }
+
+    /// Makes halos `k` steps late (see the module docs); 0, the default, is the exact law.
+    /// Set it before the first step and keep it for the run: the transport's message order
+    /// depends on it.
+    ///
+    /// # Panics
+    /// If `k` exceeds [`MAX_HALO_DELAY`].
+    pub fn set_halo_delay(&mut self, k: u32) {
+        assert!(
+            k <= MAX_HALO_DELAY,
+            "halo delay {k} exceeds the maximum of {MAX_HALO_DELAY} steps"
+        );
+        self.halo_delay = k;
+    }
+
+    /// Steps by which halos are late (0: the exact law).
+    pub fn halo_delay(&self) -> u32 {
+        self.halo_delay
+    }
+
+    /// The step of the inner neighbour's message applied at step `step` (`step - k`), or `None`
+    /// when there is none to apply (no inner neighbour, or `step - k < 1`).
+    pub fn inner_halo_step(&self, step: u64) -> Option<u64> {
+        let s = step.checked_sub(u64::from(self.halo_delay))?;
+        (self.has_inner() && s >= 1).then_some(s)
+    }
+
+    /// The step of the outer neighbour's message applied at step `step` (`step - 1 - k`), or
+    /// `None` when there is none to apply (no outer neighbour, or `step - 1 - k < 1`).
+    pub fn outer_halo_step(&self, step: u64) -> Option<u64> {
+        let s = step.checked_sub(1 + u64::from(self.halo_delay))?;
+        (self.has_outer() && s >= 1).then_some(s)
     }
 
     /// This agent's index.
@@ -209,7 +266,7 @@ impl BlockCore {
         assert_eq!(at, out.len(), "output buffer of the wrong length");
     }
 
-    /// Stores the outer neighbour's inner rings of step `m - 1`.
+    /// Stores the outer neighbour's inner rings of step `m - 1` (`m - 1 - k` with a halo delay).
     pub fn apply_outer(&mut self, msg: &[f64]) {
         self.scatter(msg, |me, h| me.outer_halo(h));
     }
@@ -232,7 +289,7 @@ impl BlockCore {
         }
     }
 
-    /// Stores the inner neighbour's outer rings of step `m`.
+    /// Stores the inner neighbour's outer rings of step `m` (`m - k` with a halo delay).
     pub fn apply_inner(&mut self, msg: &[f64]) {
         self.scatter(msg, |me, h| me.inner_halo(h));
     }
@@ -300,6 +357,8 @@ impl BlockCore {
 pub struct Assembler {
     grid: Grid,
     histories: Vec<(Rings, Bounds)>,
+    /// Per history, the row-major true index of every cell in ring order.
+    row_major: Vec<Vec<u32>>,
     /// Leader cells as (row-major true index, set), sorted.
     leader_cells: Vec<(usize, usize)>,
     fields: Vec<(Vec<f64>, Vec<f64>)>,
@@ -328,9 +387,24 @@ impl Assembler {
             .iter()
             .map(|_| (vec![0.0; n * n], vec![0.0; n * n]))
             .collect();
+        let (stride, d) = (grid.stride(), grid.depth());
+        let row_major = histories
+            .iter()
+            .map(|(rings, _)| {
+                rings
+                    .rings(0, rings.max_ring() + 1)
+                    .iter()
+                    .map(|&k| {
+                        let k = k as usize;
+                        ((k / stride - d) * n + (k % stride - d)) as u32
+                    })
+                    .collect()
+            })
+            .collect();
         Ok(Assembler {
             grid,
             histories,
+            row_major,
             leader_cells,
             fields,
         })
@@ -346,17 +420,23 @@ impl Assembler {
 
     /// Stores agent `agent`'s block.
     pub fn apply_block(&mut self, agent: usize, msg: &[f64]) {
-        let stride = self.grid.stride();
-        let (n, d) = (self.grid.size(), self.grid.depth());
         let mut at = 0;
-        for ((rings, bounds), (fx, fy)) in self.histories.iter().zip(&mut self.fields) {
-            let cells = rings.rings(bounds[agent], bounds[agent + 1]);
-            let c = cells.len();
-            for (t, &k) in cells.iter().enumerate() {
-                let k = k as usize;
-                let q = (k / stride - d) * n + (k % stride - d);
-                fx[q] = msg[at + t];
-                fy[q] = msg[at + c + t];
+        for (((rings, bounds), rm), (fx, fy)) in self
+            .histories
+            .iter()
+            .zip(&self.row_major)
+            .zip(&mut self.fields)
+        {
+            let from = rings.count(0, bounds[agent]);
+            let c = rings.count(bounds[agent], bounds[agent + 1]);
+            assert!(
+                at + 2 * c <= msg.len(),
+                "block of the wrong length from agent {agent}"
+            );
+            let (xs, ys) = msg[at..at + 2 * c].split_at(c);
+            for ((&q, &x), &y) in rm[from..from + c].iter().zip(xs).zip(ys) {
+                fx[q as usize] = x;
+                fy[q as usize] = y;
             }
             at += 2 * c;
         }
@@ -371,25 +451,39 @@ impl Assembler {
     pub fn positions_into(&self, ds: &[[f64; 2]], out: &mut Vec<f64>) {
         let n = self.grid.size();
         out.clear();
-        out.reserve(2 * n * n);
-        let mut leaders = self.leader_cells.iter().peekable();
-        for k in 0..n * n {
-            let u = match leaders.peek() {
-                Some(&&(lk, set)) if lk == k => {
-                    leaders.next();
-                    ds[set]
+        out.resize(2 * n * n, 0.0);
+        // Row by row without divisions: the sum over histories in set order, then `X + u`
+        // (the same operations, in the same order, as the engine's), then the leader cells.
+        for (j, row) in out.chunks_exact_mut(2 * n).enumerate() {
+            let cells = j * n..(j + 1) * n;
+            let (fx, fy) = &self.fields[0];
+            for ((p, &x), &y) in row
+                .chunks_exact_mut(2)
+                .zip(&fx[cells.clone()])
+                .zip(&fy[cells.clone()])
+            {
+                p[0] = x;
+                p[1] = y;
+            }
+            for (fx, fy) in &self.fields[1..] {
+                for ((p, &x), &y) in row
+                    .chunks_exact_mut(2)
+                    .zip(&fx[cells.clone()])
+                    .zip(&fy[cells.clone()])
+                {
+                    p[0] += x;
+                    p[1] += y;
                 }
-                _ => {
-                    let mut u = [self.fields[0].0[k], self.fields[0].1[k]];
-                    for (fx, fy) in &self.fields[1..] {
-                        u[0] += fx[k];
-                        u[1] += fy[k];
-                    }
-                    u
-                }
-            };
-            out.push((k % n) as f64 + u[0]);
-            out.push((k / n) as f64 + u[1]);
+            }
+            let y0 = j as f64;
+            for (i, p) in row.chunks_exact_mut(2).enumerate() {
+                p[0] += i as f64;
+                p[1] += y0;
+            }
+        }
+        for &(k, set) in &self.leader_cells {
+            out[2 * k] = (k % n) as f64 + ds[set][0];
+            out[2 * k + 1] = (k / n) as f64 + ds[set][1];
         }
     }
 

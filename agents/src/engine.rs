@@ -32,11 +32,11 @@ struct History {
 }
 
 impl History {
-    /// The displacement of padded cell `p`.
+    /// The displacement of the true cell at row-major index `k`, padded index `p`.
     #[inline]
-    fn u(&self, p: usize) -> [f64; 2] {
+    fn u(&self, k: usize, p: usize) -> [f64; 2] {
         match &self.fast {
-            Some(f) => f.get(p),
+            Some(f) => f.get_true(k),
             None => [self.ux[p], self.uy[p]],
         }
     }
@@ -199,11 +199,11 @@ impl Engine {
         // Per history on the fast path: one (x, y) f64 pair per stored location, at most the
         // padded grid in each of the two orientations plus row alignment (a corner, side or
         // centre leader needs little more than one padded grid; a set of scattered cells can
-        // need both), the primary map (u32), the ring order and ring map (u32); while the plan
-        // is built, two u32 and one u8 temporary per cell. (The reference path holds
-        // padded * 16 + cells * 8.)
+        // need both), the primary map (u32), the ring order and ring map (u32), the storage
+        // location of each cell in ring order (u32); while the plan is built, two u32 and one
+        // u8 temporary per cell. (The reference path holds padded * 16 + cells * 8.)
         let stride = size as u128 + 2 * depth as u128;
-        let per_history = (2 * padded + 8 * stride) * 16 + cells * (4 + 8 + 9);
+        let per_history = (2 * padded + 8 * stride) * 16 + cells * (4 + 8 + 4 + 9);
         per_history * sets as u128 + cells * 16
     }
 
@@ -326,11 +326,20 @@ impl Engine {
         if let Some(set) = leader {
             return self.histories[set].d;
         }
-        let n = self.grid.size();
-        let p = self.grid.index((k % n) as isize, (k / n) as isize);
-        let mut u = self.histories[0].u(p);
+        let (i, j) = (k % self.grid.size(), k / self.grid.size());
+        self.displacement_at(k, i, j, leader)
+    }
+
+    /// [`Engine::displacement`] of the cell `(i, j)`, `k = j * size + i`.
+    #[inline]
+    fn displacement_at(&self, k: usize, i: usize, j: usize, leader: Option<usize>) -> [f64; 2] {
+        if let Some(set) = leader {
+            return self.histories[set].d;
+        }
+        let p = self.grid.index(i as isize, j as isize);
+        let mut u = self.histories[0].u(k, p);
         for h in &self.histories[1..] {
-            let v = h.u(p);
+            let v = h.u(k, p);
             u[0] += v[0];
             u[1] += v[1];
         }
@@ -344,17 +353,20 @@ impl Engine {
         out.clear();
         out.reserve(2 * n * n);
         let mut leaders = self.leader_cells.iter().peekable();
-        for k in 0..n * n {
-            let leader = match leaders.peek() {
-                Some(&&(lk, set)) if lk == k => {
-                    leaders.next();
-                    Some(set)
-                }
-                _ => None,
-            };
-            let u = self.displacement(k, leader);
-            out.push((k % n) as f64 + u[0]);
-            out.push((k / n) as f64 + u[1]);
+        for j in 0..n {
+            for i in 0..n {
+                let k = j * n + i;
+                let leader = match leaders.peek() {
+                    Some(&&(lk, set)) if lk == k => {
+                        leaders.next();
+                        Some(set)
+                    }
+                    _ => None,
+                };
+                let u = self.displacement_at(k, i, j, leader);
+                out.push(i as f64 + u[0]);
+                out.push(j as f64 + u[1]);
+            }
         }
     }
 

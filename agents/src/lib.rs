@@ -23,6 +23,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod approx;
 pub mod band;
 pub mod engine;
 pub mod fast;
@@ -36,6 +37,7 @@ pub mod threads;
 pub mod transport;
 pub mod wire;
 
+pub use approx::{ApproxEngine, Approximation, Precision};
 pub use engine::{Engine, EngineState, VirtualView};
 pub use fast::{Isa, SweepPath};
 pub use lattice::{Cell, Grid, Rings};
@@ -168,6 +170,12 @@ pub enum ModelError {
         rings: usize,
         /// The law's depth.
         depth: usize,
+    },
+    /// A ring-truncation tolerance that is not a finite number greater than zero.
+    #[error("ring truncation tolerance must be finite and greater than 0 (got {tol})")]
+    BadTolerance {
+        /// The tolerance given.
+        tol: f64,
     },
     /// A saved state that does not fit the engine.
     #[error("saved state does not match this scenario (set count or lattice size differ)")]

@@ -15,7 +15,11 @@
 //! Every pub-sub service is lossless: safe overflow off, history 0, buffers of `window + 2`
 //! (the coordinator never has more than `window` steps in flight, plus the stop command), and
 //! publishers that retry a full buffer ([`BackpressureStrategy::RetryUntilDelivered`]) for at
-//! most [`PEER_TIMEOUT`] before they fail rather than hang.
+//! most [`PEER_TIMEOUT`] before they fail rather than hang. Halo services hold `window + 2 + k`
+//! with a halo delay `k` ([`ShmOptions::halo_delay`]): a halo is consumed `k` steps after it is
+//! sent, and the buffer is the delay queue. iceoryx2 sizes each publisher's segment from that
+//! (subscribers x (buffer + borrowed) + history + loaned), so nothing else changes; halos left
+//! unread when the run stops are released with the ports.
 //!
 //! **Start-up.** iceoryx2 connects ports lazily, and a sample sent before its subscriber has
 //! registered reaches nobody. So the coordinator creates every service and its own ports
@@ -41,7 +45,7 @@
 //! Ports of `ipc::Service` are not `Send`: an [`ShmAgentLink`] or [`ShmCoordinator`] stays on
 //! the thread that made it.
 
-use crate::band::BlockCore;
+use crate::band::{BlockCore, MAX_HALO_DELAY};
 use crate::motion::Motion;
 use crate::transport::{AgentLink, CoordinatorLink, LinkError};
 use crate::wire::{Done, SliceHeader, StepCmd, cmd};
@@ -97,6 +101,8 @@ pub fn unique_prefix(tag: &str) -> String {
 struct Sizing {
     agents: usize,
     window: usize,
+    /// Steps by which halos are late ([`BlockCore::halo_delay`]).
+    halo_delay: usize,
 }
 
 impl Sizing {
@@ -107,6 +113,11 @@ impl Sizing {
     /// A subscriber buffer deep enough for every step in flight plus the stop command.
     fn depth(self) -> usize {
         self.window + 2
+    }
+    /// A halo subscriber's buffer: also the `halo_delay` newest halos, sent but not yet due.
+    /// With it no halo publisher ever meets a full buffer (so none waits on back-pressure).
+    fn halo_depth(self) -> usize {
+        self.depth() + self.halo_delay
     }
 }
 
@@ -174,6 +185,7 @@ fn slice_service(
     name: &str,
     s: Sizing,
     subscribers: usize,
+    depth: usize,
     create: bool,
 ) -> Result<SliceService, LinkError> {
     let b = node
@@ -183,7 +195,7 @@ fn slice_service(
         .max_publishers(1)
         .max_subscribers(subscribers)
         .max_nodes(s.nodes())
-        .subscriber_max_buffer_size(s.depth())
+        .subscriber_max_buffer_size(depth)
         .history_size(0)
         .enable_safe_overflow(false);
     finish!(b, create, name)
@@ -249,10 +261,14 @@ fn slice_publisher(service: &SliceService, len: usize, name: &str) -> Result<Sli
         .map_err(|e| err(format!("publisher on {name}"), e))
 }
 
-fn slice_subscriber(service: &SliceService, s: Sizing, name: &str) -> Result<SliceSub, LinkError> {
+fn slice_subscriber(
+    service: &SliceService,
+    depth: usize,
+    name: &str,
+) -> Result<SliceSub, LinkError> {
     service
         .subscriber_builder()
-        .buffer_size(s.depth())
+        .buffer_size(depth)
         .create()
         .map_err(|e| err(format!("subscriber on {name}"), e))
 }
@@ -388,6 +404,7 @@ impl ShmAgentLink {
         let s = Sizing {
             agents: opts.agents,
             window: opts.window,
+            halo_delay: core.halo_delay() as usize,
         };
         let node_name = format!("swarm-agent-{k}");
         let node = NodeBuilder::new()
@@ -420,12 +437,12 @@ impl ShmAgentLink {
         let mut peers: Vec<(usize, bool, String)> = Vec::new();
         if core.has_inner() {
             let name = halo_out_name(p, k - 1);
-            let svc = slice_service(&node, &name, s, 1, false)?;
-            from_inner = Some(slice_subscriber(&svc, s, &name)?);
+            let svc = slice_service(&node, &name, s, 1, s.halo_depth(), false)?;
+            from_inner = Some(slice_subscriber(&svc, s.halo_depth(), &name)?);
             peers.push((slices.len(), true, format!("{name} (agent {})", k - 1)));
             slices.push(svc);
             let name = halo_in_name(p, k);
-            let svc = slice_service(&node, &name, s, 1, false)?;
+            let svc = slice_service(&node, &name, s, 1, s.halo_depth(), false)?;
             to_inner = Some(slice_publisher(&svc, core.pack_inner_len(), &name)?);
             peers.push((slices.len(), false, format!("{name} (agent {})", k - 1)));
             slices.push(svc);
@@ -440,12 +457,12 @@ impl ShmAgentLink {
         }
         if core.has_outer() {
             let name = halo_in_name(p, k + 1);
-            let svc = slice_service(&node, &name, s, 1, false)?;
-            from_outer = Some(slice_subscriber(&svc, s, &name)?);
+            let svc = slice_service(&node, &name, s, 1, s.halo_depth(), false)?;
+            from_outer = Some(slice_subscriber(&svc, s.halo_depth(), &name)?);
             peers.push((slices.len(), true, format!("{name} (agent {})", k + 1)));
             slices.push(svc);
             let name = halo_out_name(p, k);
-            let svc = slice_service(&node, &name, s, 1, false)?;
+            let svc = slice_service(&node, &name, s, 1, s.halo_depth(), false)?;
             to_outer = Some(slice_publisher(&svc, core.pack_outer_len(), &name)?);
             peers.push((slices.len(), false, format!("{name} (agent {})", k + 1)));
             slices.push(svc);
@@ -460,7 +477,7 @@ impl ShmAgentLink {
         }
         if opts.collect {
             let name = block_name(p, k);
-            let svc = slice_service(&node, &name, s, 2, false)?;
+            let svc = slice_service(&node, &name, s, 2, s.depth(), false)?;
             block = Some(slice_publisher(&svc, core.block_len(), &name)?);
             peers.push((slices.len(), false, format!("{name} (the coordinator)")));
             slices.push(svc);
@@ -818,6 +835,9 @@ pub struct ShmOptions {
     pub prefix: String,
     /// Not used by the transport (agents run until told to stop); carried for the caller.
     pub steps_override: Option<u64>,
+    /// Steps by which halos are late (0: the exact law; at most [`MAX_HALO_DELAY`]); passed to
+    /// each agent as `--halo-delay` and sizing the halo buffers (see [`crate::band`]).
+    pub halo_delay: u32,
 }
 
 /// The coordinator's side of a shared-memory run: the agent processes and their services.
@@ -856,6 +876,15 @@ impl ShmCoordinator {
     /// Creates the run's services, spawns `opts.agents` agent processes and waits until every
     /// one reports ready (at most [`HANDSHAKE_TIMEOUT`]).
     pub fn spawn(opts: &ShmOptions) -> Result<ShmCoordinator, LinkError> {
+        if opts.halo_delay > MAX_HALO_DELAY {
+            return Err(LinkError::transport(
+                "starting a shared-memory run",
+                format!(
+                    "a halo delay of {} steps exceeds the maximum of {MAX_HALO_DELAY}",
+                    opts.halo_delay
+                ),
+            ));
+        }
         if opts.agents == 0 || opts.window == 0 {
             return Err(LinkError::transport(
                 "starting a shared-memory run",
@@ -870,6 +899,7 @@ impl ShmCoordinator {
         let s = Sizing {
             agents: kk,
             window: opts.window,
+            halo_delay: opts.halo_delay as usize,
         };
         // Creating a node removes the resources of dead nodes (a kill -9'd earlier run).
         let node = NodeBuilder::new()
@@ -882,15 +912,16 @@ impl ShmCoordinator {
         let done_service = done_service(&node, p, s, true)?;
         let mut slices = Vec::new();
         for k in 1..kk {
-            slices.push(slice_service(&node, &halo_in_name(p, k), s, 1, true)?);
-            slices.push(slice_service(&node, &halo_out_name(p, k - 1), s, 1, true)?);
+            for name in [halo_in_name(p, k), halo_out_name(p, k - 1)] {
+                slices.push(slice_service(&node, &name, s, 1, s.halo_depth(), true)?);
+            }
         }
         let mut blocks = Vec::new();
         if opts.collect {
             for k in 0..kk {
                 let name = block_name(p, k);
-                let svc = slice_service(&node, &name, s, 2, true)?;
-                blocks.push(slice_subscriber(&svc, s, &name)?);
+                let svc = slice_service(&node, &name, s, 2, s.depth(), true)?;
+                blocks.push(slice_subscriber(&svc, s.depth(), &name)?);
                 slices.push(svc);
             }
         }
@@ -951,6 +982,7 @@ impl ShmCoordinator {
                 .args(["--agent", &k.to_string()])
                 .args(["--prefix", p])
                 .args(["--window", &opts.window.to_string()])
+                .args(["--halo-delay", &opts.halo_delay.to_string()])
                 .stdin(Stdio::null())
                 // Their own process group: a terminal's Ctrl-C goes to the coordinator only,
                 // which then stops the agents in order.

@@ -193,17 +193,29 @@ pub struct ThreadsCoordinator {
 
 impl ThreadsCoordinator {
     /// Starts `agents` agent threads for `scenario`; `publish_blocks` if the configurations are
-    /// to be collected. `window` is how many steps the coordinator may command ahead.
+    /// to be collected. `window` is how many steps the coordinator may command ahead;
+    /// `halo_delay` makes halos that many steps late (0: the exact law; see [`crate::band`]).
+    ///
+    /// # Panics
+    /// If `halo_delay` exceeds [`crate::band::MAX_HALO_DELAY`].
     pub fn spawn(
         scenario: &Scenario,
         agents: usize,
         publish_blocks: bool,
         window: usize,
+        halo_delay: u32,
     ) -> Result<ThreadsCoordinator, ModelError> {
         let cores: Vec<BlockCore> = (0..agents)
-            .map(|k| BlockCore::new(scenario, agents, k))
-            .collect::<Result<_, _>>()?;
+            .map(|k| {
+                let mut core = BlockCore::new(scenario, agents, k)?;
+                core.set_halo_delay(halo_delay);
+                Ok(core)
+            })
+            .collect::<Result<_, ModelError>>()?;
+        // Every step in flight plus the stop command; halos also hold the `halo_delay` steps
+        // sent but not yet due (see `run_agent`), so no sender ever blocks.
         let depth = window + 2;
+        let halo_depth = depth + halo_delay as usize;
         let (done_tx, done_rx) = unbounded();
         let mut commands = Vec::new();
         let mut blocks = Vec::new();
@@ -230,10 +242,10 @@ impl ThreadsCoordinator {
         }
         for k in 1..agents {
             // k -> k-1 (the inner rings) and k-1 -> k (the outer rings).
-            let (o, i) = pair(depth, format!("agent {k}"));
+            let (o, i) = pair(halo_depth, format!("agent {k}"));
             links[k].to_inner = Some(o);
             links[k - 1].from_outer = Some(i);
-            let (o, i) = pair(depth, format!("agent {}", k - 1));
+            let (o, i) = pair(halo_depth, format!("agent {}", k - 1));
             links[k - 1].to_outer = Some(o);
             links[k].from_inner = Some(i);
         }

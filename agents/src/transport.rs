@@ -104,7 +104,9 @@ pub struct AgentTotals {
 /// The agent's loop: commands in, halos exchanged, blocks out, until a stop command.
 ///
 /// The order of calls is the one [`crate::band`] prescribes; it is what lets consecutive steps
-/// pipeline across agents.
+/// pipeline across agents. The halos applied are those of [`BlockCore::inner_halo_step`] and
+/// [`BlockCore::outer_halo_step`] (late by [`BlockCore::halo_delay`]); every halo is still sent
+/// every step, so the link must buffer `window + halo_delay + 2` messages per direction.
 pub fn run_agent(
     core: &mut BlockCore,
     link: &mut dyn AgentLink,
@@ -119,15 +121,17 @@ pub fn run_agent(
         let step = c.step;
         let mut wait = Duration::ZERO;
         let started = Instant::now();
-        if step > 1 && core.has_outer() {
+        // With a halo delay `k` these are steps `step - 1 - k` and `step - k`: the transport
+        // delivers in order, so the `k` newest messages simply wait in its buffers.
+        if let Some(from) = core.outer_halo_step(step) {
             let t = Instant::now();
-            link.recv_outer(step - 1, &mut |m| core.apply_outer(m))?;
+            link.recv_outer(from, &mut |m| core.apply_outer(m))?;
             wait += t.elapsed();
         }
         core.begin_step(step, c.displacements());
-        if core.has_inner() {
+        if let Some(from) = core.inner_halo_step(step) {
             let t = Instant::now();
-            link.recv_inner(step, &mut |m| core.apply_inner(m))?;
+            link.recv_inner(from, &mut |m| core.apply_inner(m))?;
             wait += t.elapsed();
         }
         core.compute_head();

@@ -63,6 +63,7 @@ fn options(file: &ScenarioFile, agents: usize, window: usize, collect: bool) -> 
         collect,
         prefix: unique_prefix("test"),
         steps_override: None,
+        halo_delay: 0,
     }
 }
 
@@ -445,7 +446,7 @@ fn shm_speed() {
         for rep in 0..3 {
             for agents in [1, 2] {
                 let mut threads =
-                    ThreadsCoordinator::spawn(&s, agents, false, window as usize).unwrap();
+                    ThreadsCoordinator::spawn(&s, agents, false, window as usize, 0).unwrap();
                 let secs = timed(&mut threads, agents);
                 threads.join().unwrap();
                 line(rep, "threads", agents, secs);
@@ -476,6 +477,7 @@ fn orphan_test_coordinator() {
         collect: false,
         prefix: unique_prefix("orphan"),
         steps_override: None,
+        halo_delay: 0,
     };
     let link = ShmCoordinator::spawn(&opts).unwrap();
     let pids: Vec<String> = link.agent_pids().iter().map(u32::to_string).collect();

@@ -19,7 +19,7 @@ fn max_agents(s: &Scenario) -> usize {
 }
 
 fn threads_run(s: &Scenario, agents: usize, steps: u64, window: u64) -> Vec<Vec<f64>> {
-    let mut link = ThreadsCoordinator::spawn(s, agents, true, window as usize).unwrap();
+    let mut link = ThreadsCoordinator::spawn(s, agents, true, window as usize, 0).unwrap();
     let out = collect_run(&mut link, s, agents, steps, window).unwrap();
     let totals = link.join().unwrap();
     assert!(

@@ -35,6 +35,15 @@ impl From<CompressionArg> for swarm_recorder::Compression {
     }
 }
 
+/// The precision the law is computed in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PrecisionArg {
+    /// Exact: the law in f64, bit-identical for every schedule and partition.
+    F64,
+    /// Approximate: state held and computed in f32.
+    F32,
+}
+
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -78,6 +87,23 @@ pub enum Command {
         /// Seconds to wait for a live displacement before the run stops (log kept).
         #[arg(long, default_value_t = 10.0)]
         live_timeout: f64,
+        /// Approximate: hold and compute the state in f32 (one process) [default: the scene's
+        /// `[approximate] precision`, else f64].
+        #[arg(long, value_enum)]
+        precision: Option<PrecisionArg>,
+        /// Approximate: end a step's sweep after the first ring that changed less than TOL
+        /// (one process).
+        #[arg(long, value_name = "TOL")]
+        truncate: Option<f64>,
+        /// Approximate: agents use their neighbours' rings from K steps back (stale halos).
+        #[arg(long, value_name = "K")]
+        halo_delay: Option<u32>,
+        /// Record every K-th step only (and the last): approximate recording.
+        #[arg(long, value_name = "K")]
+        record_every: Option<u64>,
+        /// Round recorded positions to the largest power of two <= Q cells: lossy recording.
+        #[arg(long, value_name = "Q")]
+        quantum: Option<f64>,
     },
     /// Print one recorded configuration as CSV (`i,j,x,y`, rows by j then i) on stdout.
     Export {

@@ -53,6 +53,11 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
             recorder,
             live_service,
             live_timeout,
+            precision,
+            truncate,
+            halo_delay,
+            record_every,
+            quantum,
         } => {
             if !(live_timeout.is_finite() && live_timeout > 0.0) {
                 anyhow::bail!(
@@ -83,6 +88,13 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
                 recorder,
                 live_service,
                 live_timeout: std::time::Duration::from_secs_f64(live_timeout),
+                overrides: run::Overrides {
+                    f32: precision.map(|p| p == cli::PrecisionArg::F32),
+                    truncate,
+                    halo_delay,
+                    record_every,
+                    quantum,
+                },
             };
             let o = run::run(&req)?;
             print_summary(stdout, &o)?;
@@ -286,6 +298,14 @@ fn print_summary(out: &mut dyn std::io::Write, o: &run::RunOutcome) -> Result<()
     match &o.out {
         Some(p) => writeln!(out, "log:        {} ({} bytes)", p.display(), o.log_bytes)?,
         None => writeln!(out, "log:        none (--no-record)")?,
+    }
+    if o.approximate.is_empty() {
+        writeln!(
+            out,
+            "exact:      yes (bit-identical for every schedule and agent count)"
+        )?;
+    } else {
+        writeln!(out, "APPROXIMATE: {}", o.approximate.join("; "))?;
     }
     if let Some(why) = &o.stopped {
         writeln!(out, "stopped:    {why}")?;

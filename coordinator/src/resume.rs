@@ -256,7 +256,13 @@ fn write_resumed(
         }
         _ => {
             *created = true; // possibly partly: a failure below removes it
-            let mut rec = Recording::create_with(out, &header, opts, sim.engine)?;
+            let mut rec = Recording::create_with(
+                out,
+                &header,
+                opts,
+                crate::run::Lossy::default(),
+                sim.engine,
+            )?;
             if let Some(last) = recorded {
                 // Re-simulate every recorded step (virtual configurations included), writing it
                 // as `swarm run` would and checking it against the log.
@@ -334,6 +340,7 @@ fn write_resumed(
             stopped,
             latencies_ns: Vec::new(),
             intervals_ns: Vec::new(),
+            approximate: Vec::new(),
         },
     })
 }
@@ -395,7 +402,7 @@ impl Simulation<'_> {
             &report,
             &self.positions,
             ghosts,
-            &mut || engine.state(),
+            &mut || Some(engine.state()),
         )
     }
 }

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use swarm_agents::approx::{ApproxEngine, Approximation, Precision};
 use swarm_agents::band::Assembler;
 use swarm_agents::threads::ThreadsCoordinator;
 use swarm_agents::transport::{DriveError, DriveOptions, StepReport, drive};
@@ -66,6 +67,67 @@ pub struct RunRequest {
     pub live_service: String,
     /// How long to wait for a live displacement before the run stops.
     pub live_timeout: Duration,
+    /// Command-line overrides of the scene's approximate modes and lossy recording.
+    pub overrides: Overrides,
+}
+
+/// Command-line overrides of a scene's `[approximate]` and lossy `[record]` settings; `None`
+/// keeps the scene's.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Overrides {
+    /// `--precision`: `Some(true)` for f32.
+    pub f32: Option<bool>,
+    /// `--truncate`.
+    pub truncate: Option<f64>,
+    /// `--halo-delay`.
+    pub halo_delay: Option<u32>,
+    /// `--record-every`.
+    pub record_every: Option<u64>,
+    /// `--quantum`.
+    pub quantum: Option<f64>,
+}
+
+impl Overrides {
+    /// Applies the overrides to `config`, checking them as the scene's own values are checked;
+    /// errors name the flag.
+    pub fn apply(&self, config: &mut RunConfig) -> Result<()> {
+        let approx = &mut config.approx;
+        if let Some(f32) = self.f32 {
+            approx.f32 = f32;
+        }
+        if let Some(t) = self.truncate {
+            approx.truncate = Some(t);
+        }
+        if let Some(k) = self.halo_delay {
+            approx.halo_delay = k;
+        }
+        if let Err(message) = approx.check() {
+            bail!(
+                "--precision/--truncate/--halo-delay (with the scene's [approximate]): {message}"
+            );
+        }
+        if let Some(k) = self.record_every {
+            if k == 0 {
+                bail!("--record-every must be at least 1 (got 0)");
+            }
+            config.record.every = k;
+        }
+        if let Some(q) = self.quantum {
+            if !(q.is_finite() && q > 0.0) {
+                bail!("--quantum must be a finite length > 0, in cells (got {q})");
+            }
+            config.record.quantum = Some(scene::power_of_two_at_most(q));
+        }
+        if config.approx.needs_approx_engine()
+            && (config.record.virtual_configs || config.record.ghosts)
+        {
+            bail!(
+                "{}: virtual configurations and ghosts are recorded by the exact engine only, not with f32 state or ring truncation",
+                config.path.display()
+            );
+        }
+        Ok(())
+    }
 }
 
 /// What a run did.
@@ -105,6 +167,8 @@ pub struct RunOutcome {
     pub latencies_ns: Vec<u64>,
     /// Per step, from the previous step's completion (recording included) to its own, ns.
     pub intervals_ns: Vec<u64>,
+    /// What was approximate about the run (computation and recording); empty when exact.
+    pub approximate: Vec<String>,
 }
 
 /// The `q`-quantile (0..=1, nearest rank) of `values`, `None` when empty.
@@ -173,7 +237,7 @@ pub fn log_header(config: &RunConfig, steps: u64) -> LogHeader {
         step_ns: config.record.step_ns,
         record_ghosts: config.record.ghosts,
         record_virtual: config.record.virtual_configs,
-        approximate: Vec::new(),
+        approximate: config.approximations(),
     }
 }
 
@@ -181,6 +245,55 @@ pub fn log_header(config: &RunConfig, steps: u64) -> LogHeader {
 pub struct Recording {
     backend: Backend,
     write_time: Duration,
+    lossy: Lossy,
+    /// Quantised copies of what is recorded.
+    scratch: Vec<f64>,
+}
+
+/// Lossy recording: which steps are recorded and how finely (see [`scene::RecordOptions`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lossy {
+    /// Record steps `m` with `m % every == 0`, and the last.
+    pub every: u64,
+    /// Round recorded coordinates to multiples of this.
+    pub quantum: Option<f64>,
+}
+
+impl Default for Lossy {
+    /// Lossless: every step, every bit.
+    fn default() -> Self {
+        Lossy {
+            every: 1,
+            quantum: None,
+        }
+    }
+}
+
+impl Lossy {
+    /// The lossy settings of `record`.
+    pub fn of(record: &scene::RecordOptions) -> Lossy {
+        Lossy {
+            every: record.every,
+            quantum: record.quantum,
+        }
+    }
+
+    /// Whether step `m` is recorded (`last`: the run's last step).
+    pub fn records(&self, m: u64, last: bool) -> bool {
+        last || m.is_multiple_of(self.every)
+    }
+
+    /// `values` rounded to the quantum (a copy in `scratch`), or `values` themselves.
+    pub fn apply<'a>(&self, values: &'a [f64], scratch: &'a mut Vec<f64>) -> &'a [f64] {
+        match self.quantum {
+            None => values,
+            Some(q) => {
+                scratch.clear();
+                scratch.extend(values.iter().map(|v| (v / q).round() * q));
+                scratch
+            }
+        }
+    }
 }
 
 /// Where the log is written: by this process, or by a `swarm-recorder` process.
@@ -215,7 +328,7 @@ impl Recording {
             compression,
             ..WriterOptions::default()
         };
-        Recording::create_with(path, header, &opts, initial)
+        Recording::create_with(path, header, &opts, Lossy::default(), initial)
     }
 
     /// [`Recording::create`] with every writer option (compression level, chunking).
@@ -223,11 +336,13 @@ impl Recording {
         path: &Path,
         header: &LogHeader,
         opts: &WriterOptions,
+        lossy: Lossy,
         initial: &Engine,
     ) -> Result<Recording> {
         let writer = LogWriter::create(path, header, opts)
             .with_context(|| format!("creating the log {}", path.display()))?;
         let mut rec = Recording::from_writer(writer);
+        rec.lossy = lossy;
         rec.initial(header, initial)?;
         Ok(rec)
     }
@@ -235,6 +350,7 @@ impl Recording {
     /// Starts a `swarm-recorder` process for the log and hands it `C(0)`.
     pub fn spawn_process(
         opts: &swarm_recorder::process::RecorderOptions,
+        lossy: Lossy,
         initial: &Engine,
     ) -> Result<Recording> {
         let p = swarm_recorder::process::RecorderProcess::spawn(opts)
@@ -242,6 +358,8 @@ impl Recording {
         let mut rec = Recording {
             backend: Backend::Process(Box::new(p)),
             write_time: Duration::ZERO,
+            lossy,
+            scratch: Vec::new(),
         };
         rec.initial(&opts.header, initial)?;
         Ok(rec)
@@ -257,7 +375,7 @@ impl Recording {
         };
         let ghosts = header.record_ghosts.then(|| initial.ghost_positions());
         self.step(true, &report, &initial.positions(), ghosts, &mut || {
-            initial.state()
+            Some(initial.state())
         })
     }
 
@@ -267,6 +385,8 @@ impl Recording {
         Recording {
             backend: Backend::Inline(Box::new(writer)),
             write_time: Duration::ZERO,
+            lossy: Lossy::default(),
+            scratch: Vec::new(),
         }
     }
 
@@ -278,18 +398,36 @@ impl Recording {
         }
     }
 
-    /// Records one completed step. `state` is asked for only when a checkpoint is due (every
-    /// [`CHECKPOINT_EVERY`] steps, and the `last` step of the run).
+    /// Whether step `m` is recorded at all (decimation; the `last` step always is).
+    pub fn records(&self, m: u64, last: bool) -> bool {
+        self.lossy.records(m, last)
+    }
+
+    /// Records one completed step, if [`Recording::records`] it. `state` is asked for only when
+    /// a checkpoint is due (every [`CHECKPOINT_EVERY`] steps, and the `last` step of the run);
+    /// with lossy recording, checkpoints hold the exact state, positions the quantised ones.
     pub fn step(
         &mut self,
         last: bool,
         report: &StepReport,
         positions: &[f64],
         ghosts: Option<Vec<(i64, i64, f64, f64)>>,
-        state: &mut dyn FnMut() -> swarm_agents::EngineState,
+        state: &mut dyn FnMut() -> Option<swarm_agents::EngineState>,
     ) -> Result<()> {
-        let t = Instant::now();
         let m = report.step;
+        if !self.lossy.records(m, last) {
+            return Ok(());
+        }
+        let t = Instant::now();
+        let positions = self.lossy.apply(positions, &mut self.scratch);
+        let ghosts = match (ghosts, self.lossy.quantum) {
+            (Some(g), Some(q)) => Some(
+                g.into_iter()
+                    .map(|(i, j, x, y)| (i, j, (x / q).round() * q, (y / q).round() * q))
+                    .collect(),
+            ),
+            (g, _) => g,
+        };
         let info = StepInfo {
             step: m,
             leader_displacements: report.ds.clone(),
@@ -305,8 +443,10 @@ impl Recording {
                 }
                 // Checkpoints on a fixed cadence, not at every chunk close: at N = 1024 a step
                 // fills a chunk, and a 16 MiB state per step would double the log.
-                if last || m.is_multiple_of(CHECKPOINT_EVERY) {
-                    w.write_state(&state())?;
+                if (last || m.is_multiple_of(CHECKPOINT_EVERY))
+                    && let Some(state) = state()
+                {
+                    w.write_state(&state)?;
                 }
                 w.end_step(m)?;
             }
@@ -315,8 +455,10 @@ impl Recording {
                 if let Some(g) = ghosts {
                     p.ghosts(m, &g)?;
                 }
-                if last || m.is_multiple_of(CHECKPOINT_EVERY) {
-                    p.state(&state())?;
+                if (last || m.is_multiple_of(CHECKPOINT_EVERY))
+                    && let Some(state) = state()
+                {
+                    p.state(&state)?;
                 }
                 p.end_step(m)?;
             }
@@ -333,6 +475,7 @@ impl Recording {
         ring: usize,
         positions: &[f64],
     ) -> Result<()> {
+        let positions = self.lossy.apply(positions, &mut self.scratch);
         match &mut self.backend {
             Backend::Inline(w) => w.write_virtual(step, set as u32, ring as u32, positions)?,
             Backend::Process(p) => p.virtual_config(step, set as u32, ring as u32, positions)?,
@@ -382,7 +525,8 @@ pub(crate) fn progress_bar(enabled: bool, steps: u64) -> indicatif::ProgressBar 
 /// Runs a scene end to end. Bad input fails before anything starts; a run stopped early (an
 /// agent died, a signal) still finishes its log and says so in [`RunOutcome::stopped`].
 pub fn run(req: &RunRequest) -> Result<RunOutcome> {
-    let config = scene::load(&req.scene, &Limits::of_this_machine())?;
+    let mut config = scene::load(&req.scene, &Limits::of_this_machine())?;
+    req.overrides.apply(&mut config)?;
     let steps = req.steps.unwrap_or(config.steps);
     let scenario = &config.scenario;
     let agents = match req.agents {
@@ -398,6 +542,9 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             }
             n
         }
+        // Stale halos are a delay between agents: there must be two at least.
+        None if config.approx.halo_delay > 0 => auto_agents(scenario).max(2),
+        None if config.approx.needs_approx_engine() => 1,
         None => auto_agents(scenario),
     };
     let transport = match req.transport {
@@ -405,8 +552,39 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         TransportKind::Auto => TransportKind::Shm,
         t => t,
     };
+    if transport == TransportKind::Inline && config.approx.halo_delay > 0 {
+        bail!(
+            "{}: stale halos (halo_delay = {}) delay the halos between agents: run with at least 2 agents over shm or threads, not --transport inline",
+            req.scene.display(),
+            config.approx.halo_delay
+        );
+    }
     if transport == TransportKind::Inline && agents > 1 {
         bail!("--transport inline runs one engine; it cannot have {agents} agents");
+    }
+    if config.approx.needs_approx_engine() && transport != TransportKind::Inline {
+        bail!(
+            "{}: f32 state and ring truncation run in one process (--transport inline, one agent), not over {} agents",
+            req.scene.display(),
+            agents
+        );
+    }
+    if config.approx.halo_delay > 0 {
+        if agents < 2 {
+            bail!(
+                "{}: stale halos (halo_delay = {}) delay the halos between agents: run with at least 2 agents (the scene's rings allow {})",
+                req.scene.display(),
+                config.approx.halo_delay,
+                max_agents(scenario)
+            );
+        }
+        if agents > max_agents(scenario) {
+            bail!(
+                "{}: stale halos need at least 2 agents, and this scene's rings allow only {}",
+                req.scene.display(),
+                max_agents(scenario)
+            );
+        }
     }
     if config.record.virtual_configs && transport != TransportKind::Inline && req.record {
         bail!(
@@ -444,7 +622,11 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                 compression_level: req.compression_level,
                 virtual_per_step,
             };
-            Some(Recording::spawn_process(&opts, &engine)?)
+            Some(Recording::spawn_process(
+                &opts,
+                Lossy::of(&config.record),
+                &engine,
+            )?)
         }
         Some(path) => Some(Recording::create_with(
             path,
@@ -454,6 +636,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                 compression_level: req.compression_level,
                 ..WriterOptions::default()
             },
+            Lossy::of(&config.record),
             &engine,
         )?),
         None => None,
@@ -487,11 +670,27 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         backpressure: Duration::ZERO,
         latencies_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
         intervals_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
+        approximate: config.approximations(),
     };
     let started = Instant::now();
     match transport {
         TransportKind::Inline => run_inline(
-            engine,
+            if config.approx.needs_approx_engine() {
+                let approx = Approximation {
+                    precision: if config.approx.f32 {
+                        Precision::F32
+                    } else {
+                        Precision::F64
+                    },
+                    truncate: config.approx.truncate,
+                };
+                drop(engine);
+                Inline::Approx(Box::new(
+                    ApproxEngine::new(scenario, approx).context("building the engine")?,
+                ))
+            } else {
+                Inline::Exact(Box::new(engine))
+            },
             steps,
             &mut source,
             recording.as_mut(),
@@ -542,7 +741,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
 /// Where each step's leader displacements come from: the motions, and for live sets the live
 /// service.
 pub struct Source {
-    prescribed: Engine,
+    motions: Vec<swarm_agents::Motion>,
     live_sets: Vec<u32>,
     live: Option<swarm_agents::live::LiveSource>,
     timeout: Duration,
@@ -574,7 +773,9 @@ impl Source {
             Some(src)
         };
         Ok(Source {
-            prescribed: engine.clone(),
+            motions: (0..engine.sets())
+                .map(|a| engine.motion(a).clone())
+                .collect(),
             live_sets,
             live,
             timeout,
@@ -583,7 +784,7 @@ impl Source {
 
     /// Every set's displacement for step `m`.
     pub fn displacements(&mut self, m: u64) -> Result<Vec<[f64; 2]>, String> {
-        let mut ds = self.prescribed.prescribed(m);
+        let mut ds: Vec<[f64; 2]> = self.motions.iter().map(|mo| mo.displacement(m)).collect();
         if let Some(live) = &mut self.live {
             for &a in &self.live_sets {
                 ds[a as usize] = live
@@ -595,9 +796,51 @@ impl Source {
     }
 }
 
+/// The engine of a single-process run: the exact law, or an approximate sweep.
+enum Inline {
+    Exact(Box<Engine>),
+    Approx(Box<ApproxEngine>),
+}
+
+impl Inline {
+    fn advance_with(
+        &mut self,
+        ds: &[[f64; 2]],
+        observer: Option<&mut dyn FnMut(swarm_agents::VirtualView<'_>)>,
+    ) {
+        match self {
+            Inline::Exact(e) => e.advance_with(ds, observer),
+            // Scenes asking for virtual configurations are refused with approximations.
+            Inline::Approx(a) => a.advance_with(ds),
+        }
+    }
+
+    fn positions_into(&self, out: &mut Vec<f64>) {
+        match self {
+            Inline::Exact(e) => e.positions_into(out),
+            Inline::Approx(a) => a.positions_into(out),
+        }
+    }
+
+    fn ghost_positions(&self) -> Vec<(i64, i64, f64, f64)> {
+        match self {
+            Inline::Exact(e) => e.ghost_positions(),
+            Inline::Approx(_) => Vec::new(),
+        }
+    }
+
+    /// The exact state, for checkpoints; an approximate run has none to continue from.
+    fn state(&self) -> Option<swarm_agents::EngineState> {
+        match self {
+            Inline::Exact(e) => Some(e.state()),
+            Inline::Approx(_) => None,
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run_inline(
-    mut engine: Engine,
+    mut engine: Inline,
     steps: u64,
     source: &mut Source,
     mut recording: Option<&mut Recording>,
@@ -624,7 +867,7 @@ fn run_inline(
         };
         let t = Instant::now();
         match recording.as_deref_mut() {
-            Some(rec) if config.record.virtual_configs => {
+            Some(rec) if config.record.virtual_configs && rec.records(m, m == steps) => {
                 let mut obs = |v: swarm_agents::VirtualView<'_>| {
                     if failure.is_none() {
                         v.positions_into(&mut virtual_buf);
@@ -725,7 +968,7 @@ fn run_agents(
                 report,
                 &positions,
                 ghosts,
-                &mut || asm.state(report.step, &report.ds),
+                &mut || Some(asm.state(report.step, &report.ds)),
             )
             .map_err(|e| format!("{e:#}"))?;
         }
@@ -734,8 +977,13 @@ fn run_agents(
     let stop_fn = || stop.load(Ordering::Relaxed);
     let result = match transport {
         TransportKind::Threads => {
-            let mut link =
-                ThreadsCoordinator::spawn(scenario, agents, collect, opts.window as usize)?;
+            let mut link = ThreadsCoordinator::spawn(
+                scenario,
+                agents,
+                collect,
+                opts.window as usize,
+                config.approx.halo_delay,
+            )?;
             let r = drive(
                 &mut link,
                 opts,

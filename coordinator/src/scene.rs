@@ -20,12 +20,12 @@
 //! ghosts = false          # also record the fictitious cells
 //! step_ns = 10000000      # nominal step duration for log time, default 10 ms
 //! every = 1               # record every k-th step (k > 1 is approximate: decimation)
-//! quantum = 1e-6          # round recorded positions to a power of two <= quantum (lossy)
+//! # quantum = 1e-6        # round recorded positions to a power of two <= quantum (lossy)
 //!
-//! [approximate]           # optional; every mode is off unless set, and a run using one says so
-//! precision = "f32"       # "f64" (default) | "f32": state held and computed in f32
-//! truncate = 1e-9         # end a step's sweep after the first ring that changed less than this
-//! halo_delay = 2          # stale halos: agents use their neighbours' rings from k steps back
+//! # [approximate]         # optional; every mode is off unless set, and a run using one says so
+//! # precision = "f32"     # "f64" (default) | "f32": state held and computed in f32
+//! # truncate = 1e-9       # end a step's sweep after the first ring that changed less than this
+//! # halo_delay = 2        # stale halos: agents use their neighbours' rings from k steps back
 //! ```
 //!
 //! Motions (`d(m)` is the set's displacement after step `m`, in lattice units):
@@ -124,8 +124,8 @@ pub struct ApproxOptions {
     pub halo_delay: u32,
 }
 
-/// The largest `halo_delay`.
-pub const MAX_HALO_DELAY: u32 = 64;
+/// The largest `halo_delay` (what the agents' buffers are sized for).
+pub use swarm_agents::band::MAX_HALO_DELAY;
 
 impl ApproxOptions {
     /// Whether the exact law is computed.

@@ -52,6 +52,7 @@ pub fn drive_shm(
         collect: opts.collect,
         prefix,
         steps_override: None,
+        halo_delay: config.approx.halo_delay,
     });
     let mut link = match spawned {
         Ok(link) => link,

@@ -390,8 +390,21 @@ impl RecorderProcess {
             .map_err(|e| fail(format!("loaning {len} values for the recorder"), e))?;
         let mut sample = sample;
         *sample.user_header_mut() = header;
-        let mut it = parts.iter().flat_map(|p| p.iter().copied());
-        let sample = sample.write_from_fn(|_| it.next().unwrap_or(0.0));
+        // Part by part into the loaned slice: plain copies the compiler turns into vector
+        // moves (an element-by-element iterator over the parts cost more than the copy).
+        let dst = sample.payload_mut();
+        let mut at = 0;
+        for part in parts {
+            for (d, &v) in dst[at..at + part.len()].iter_mut().zip(*part) {
+                d.write(v);
+            }
+            at += part.len();
+        }
+        for d in &mut dst[at..] {
+            d.write(0.0);
+        }
+        // SAFETY: every element of the slice was written just above.
+        let sample = unsafe { sample.assume_init() };
         sample
             .send()
             .map_err(|e| fail("sending to the recorder", e))?;

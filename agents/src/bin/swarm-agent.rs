@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use swarm_agents::band::BlockCore;
+use swarm_agents::band::{BlockCore, MAX_HALO_DELAY};
 use swarm_agents::shm::{AgentOptions, ShmAgentLink, read_scenario_file};
 use swarm_agents::transport::{AgentTotals, run_agent};
 
@@ -34,6 +34,10 @@ struct Args {
     /// Publish this agent's block every step, for collection.
     #[arg(long)]
     collect: bool,
+    /// Apply halos this many steps late (0: the exact law; the coordinator sizes the buffers
+    /// for it, so it must be the coordinator's value).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=i64::from(MAX_HALO_DELAY)))]
+    halo_delay: u32,
 }
 
 fn main() -> ExitCode {
@@ -60,6 +64,7 @@ fn run(args: &Args) -> Result<AgentTotals> {
         .context("reading the scenario")?;
     let mut core = BlockCore::new(&scenario, args.agents, args.agent)
         .with_context(|| format!("agent {} of {}", args.agent, args.agents))?;
+    core.set_halo_delay(args.halo_delay);
     let opts = AgentOptions {
         prefix: args.prefix.clone(),
         agents: args.agents,

@@ -75,6 +75,12 @@ pub struct RingField {
     run: [RunFn; 2],
     /// Primary locations of ring 0, when stored.
     ring0: Vec<u32>,
+    /// The primary location of every stored cell in ring order ([`Rings::rings`] over the
+    /// available rings): [`RingField::set_rings`] and [`RingField::get_rings`] are a plain
+    /// gather or scatter through it.
+    order_loc: Vec<u32>,
+    /// First available ring, and the ring-order offset it starts at.
+    order_from: (usize, usize),
 }
 
 impl RingField {
@@ -96,7 +102,21 @@ impl RingField {
         } else {
             Vec::new()
         };
+        let (alo, ahi) = plan.available;
+        let order_loc = rings
+            .rings(alo, ahi)
+            .iter()
+            .map(|&p| plan.primary_of[true_index(grid, p as usize)])
+            .collect();
+        let order_loc: Vec<u32> = order_loc;
+        assert!(
+            !order_loc.contains(&u32::MAX),
+            "every cell of the available rings is stored"
+        );
+        let order_from = (alo, rings.count(0, alo));
         RingField {
+            order_loc,
+            order_from,
             buf: lines(2 * plan.locations),
             scratch: lines(2 * plan.scratch),
             plan,
@@ -109,7 +129,10 @@ impl RingField {
 
     /// Heap bytes held (field and plan).
     pub fn bytes(&self) -> usize {
-        16 * self.plan.locations + self.plan.bytes() + 4 * self.ring0.len()
+        16 * self.plan.locations
+            + self.plan.bytes()
+            + 4 * self.ring0.len()
+            + 4 * self.order_loc.len()
     }
 
     /// Number of storage locations (cells, their seam copies and fictitious cells).
@@ -196,12 +219,11 @@ impl RingField {
     /// Sets rings `a..b` from `xs`, `ys` in ring order (as [`Rings::rings`]), with their seam
     /// copies; fictitious cells are left alone.
     pub fn set_rings(&mut self, rings: &Rings, a: usize, b: usize, xs: &[f64], ys: &[f64]) {
-        let cells = rings.rings(a, b);
-        assert!(xs.len() == cells.len() && ys.len() == cells.len());
+        let span = self.locations_of(rings, a, b);
+        let locs = &self.order_loc[span];
+        assert!(xs.len() == locs.len() && ys.len() == locs.len());
         let buf = as_f64_mut(&mut self.buf);
-        for ((&p, &x), &y) in cells.iter().zip(xs).zip(ys) {
-            let at = self.plan.primary_of[true_index(&self.grid, p as usize)];
-            assert_ne!(at, u32::MAX, "ring not stored by this field");
+        for ((&at, &x), &y) in locs.iter().zip(xs).zip(ys) {
             buf[2 * at as usize] = x;
             buf[2 * at as usize + 1] = y;
         }
@@ -212,14 +234,33 @@ impl RingField {
 
     /// Rings `a..b` into `xs`, `ys` in ring order.
     pub fn get_rings(&self, rings: &Rings, a: usize, b: usize, xs: &mut [f64], ys: &mut [f64]) {
-        let cells = rings.rings(a, b);
-        assert!(xs.len() == cells.len() && ys.len() == cells.len());
+        let locs = &self.order_loc[self.locations_of(rings, a, b)];
+        assert!(xs.len() == locs.len() && ys.len() == locs.len());
         let buf = as_f64(&self.buf);
-        for ((&p, x), y) in cells.iter().zip(xs).zip(ys) {
-            let at = self.plan.primary_of[true_index(&self.grid, p as usize)] as usize;
-            *x = buf[2 * at];
-            *y = buf[2 * at + 1];
+        for ((&at, x), y) in locs.iter().zip(xs).zip(ys) {
+            *x = buf[2 * at as usize];
+            *y = buf[2 * at as usize + 1];
         }
+    }
+
+    /// Where the primary locations of rings `a..b` (stored rings of `rings`, the rings this
+    /// field was built for) sit in `order_loc`.
+    fn locations_of(&self, rings: &Rings, a: usize, b: usize) -> std::ops::Range<usize> {
+        let (alo, base) = self.order_from;
+        assert!(
+            a >= alo && a <= b && b <= self.plan.available.1,
+            "rings {a}..{b} not stored by this field"
+        );
+        let from = rings.count(0, a) - base;
+        from..from + rings.count(a, b)
+    }
+
+    /// The displacement of the true cell at row-major index `k` (`j * size + i`).
+    #[inline]
+    pub fn get_true(&self, k: usize) -> [f64; 2] {
+        let at = self.plan.primary_of[k] as usize;
+        let buf = as_f64(&self.buf);
+        [buf[2 * at], buf[2 * at + 1]]
     }
 
     /// The displacement of the padded cell `p` (a fictitious cell gives its source's).

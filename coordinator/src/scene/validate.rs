@@ -831,9 +831,7 @@ mod tests {
 
     /// The literal definition: every step from 0 to `steps`.
     fn brute(motion: &Motion, steps: u64) -> Option<u64> {
-        (0..=steps).find(|&m| {
-            out_of_range(motion.displacement(m))
-        })
+        (0..=steps).find(|&m| out_of_range(motion.displacement(m)))
     }
 
     #[test]
