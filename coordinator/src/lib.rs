@@ -283,8 +283,8 @@ fn print_summary(out: &mut dyn std::io::Write, o: &run::RunOutcome) -> Result<()
     )?;
     let us = |ns: Option<u64>| ns.map_or("-".to_string(), |v| format!("{:.1}", v as f64 / 1e3));
     for (what, v) in [
-        ("step latency", &o.latencies_ns),
-        ("step interval", &o.intervals_ns),
+        ("step latency", o.latencies_ns.values()),
+        ("step interval", o.intervals_ns.values()),
     ] {
         writeln!(
             out,

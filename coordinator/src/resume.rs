@@ -338,8 +338,8 @@ fn write_resumed(
             out: Some(out.to_owned()),
             log_bytes,
             stopped,
-            latencies_ns: Vec::new(),
-            intervals_ns: Vec::new(),
+            latencies_ns: Default::default(),
+            intervals_ns: Default::default(),
             approximate: Vec::new(),
         },
     })

@@ -164,11 +164,59 @@ pub struct RunOutcome {
     /// Why the run stopped before its last step, if it did; the log is finished regardless.
     pub stopped: Option<String>,
     /// Per step, from its command to its completion (agents done, blocks collected), ns.
-    pub latencies_ns: Vec<u64>,
+    pub latencies_ns: Samples,
     /// Per step, from the previous step's completion (recording included) to its own, ns.
-    pub intervals_ns: Vec<u64>,
+    pub intervals_ns: Samples,
     /// What was approximate about the run (computation and recording); empty when exact.
     pub approximate: Vec<String>,
+}
+
+/// Per-step timings in bounded memory: every value until [`Samples::CAP`] are held, then every
+/// second of those and of the values to come, and so on (a systematic sample, unbiased for
+/// quantiles of a stationary run), so a run of 10^9 steps holds at most `CAP` values.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Samples {
+    values: Vec<u64>,
+    /// One value kept per this many pushed.
+    stride: u64,
+    /// Values pushed.
+    seen: u64,
+}
+
+impl Samples {
+    /// Most values held.
+    pub const CAP: usize = 1 << 20;
+
+    /// Adds one value.
+    pub fn push(&mut self, v: u64) {
+        self.stride = self.stride.max(1);
+        if self.seen.is_multiple_of(self.stride) {
+            if self.values.len() == Self::CAP {
+                let kept: Vec<u64> = self.values.iter().copied().step_by(2).collect();
+                self.values = kept;
+                self.stride *= 2;
+            }
+            if self.seen.is_multiple_of(self.stride) {
+                self.values.push(v);
+            }
+        }
+        self.seen += 1;
+    }
+
+    /// The values held (all of them while fewer than [`Samples::CAP`] were pushed).
+    pub fn values(&self) -> &[u64] {
+        &self.values
+    }
+
+    /// How many values were pushed.
+    pub fn seen(&self) -> u64 {
+        self.seen
+    }
+
+    /// Whether nothing was pushed.
+    pub fn is_empty(&self) -> bool {
+        self.seen == 0
+    }
 }
 
 /// The `q`-quantile (0..=1, nearest rank) of `values`, `None` when empty.
@@ -545,6 +593,8 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         // Stale halos are a delay between agents: there must be two at least.
         None if config.approx.halo_delay > 0 => auto_agents(scenario).max(2),
         None if config.approx.needs_approx_engine() => 1,
+        // The single-process engine is one agent's worth.
+        None if req.transport == TransportKind::Inline => 1,
         None => auto_agents(scenario),
     };
     let transport = match req.transport {
@@ -668,8 +718,8 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         stopped: None,
         startup: Duration::ZERO,
         backpressure: Duration::ZERO,
-        latencies_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
-        intervals_ns: Vec::with_capacity(steps.min(1 << 24) as usize),
+        latencies_ns: Samples::default(),
+        intervals_ns: Samples::default(),
         approximate: config.approximations(),
     };
     let started = Instant::now();
@@ -787,9 +837,18 @@ impl Source {
         let mut ds: Vec<[f64; 2]> = self.motions.iter().map(|mo| mo.displacement(m)).collect();
         if let Some(live) = &mut self.live {
             for &a in &self.live_sets {
-                ds[a as usize] = live
+                let d = live
                     .displacement(m, a, self.timeout)
                     .map_err(|e| e.to_string())?;
+                if d.iter().any(|c| c.abs() > scene::MAX_DISPLACEMENT) {
+                    return Err(format!(
+                        "set {a}: the live displacement ({:e}, {:e}) exceeds {:e} cells, the range scenes are held to",
+                        d[0],
+                        d[1],
+                        scene::MAX_DISPLACEMENT
+                    ));
+                }
+                ds[a as usize] = d;
             }
         }
         Ok(ds)
@@ -1027,4 +1086,44 @@ fn run_agents(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_hold_everything_below_the_cap() {
+        let mut s = Samples::default();
+        for v in 0..1000 {
+            s.push(v);
+        }
+        assert_eq!(s.values(), (0..1000).collect::<Vec<u64>>().as_slice());
+        assert_eq!(s.seen(), 1000);
+    }
+
+    #[test]
+    fn samples_stay_bounded_and_evenly_spaced_beyond_the_cap() {
+        let mut s = Samples::default();
+        let n = 3 * Samples::CAP as u64 + 17;
+        for v in 0..n {
+            s.push(v);
+        }
+        let held = s.values();
+        assert!(held.len() <= Samples::CAP && held.len() >= Samples::CAP / 2);
+        // Every held value is the one pushed at a multiple of one stride, from the start.
+        let stride = held[1] - held[0];
+        assert_eq!(stride, 4);
+        assert!(
+            held.iter()
+                .enumerate()
+                .all(|(k, &v)| v == k as u64 * stride)
+        );
+        let median = quantile(held, 0.5).unwrap();
+        assert!(
+            median.abs_diff(n / 2) <= 2 * stride,
+            "median {median} of 0..{n}"
+        );
+        assert_eq!(s.seen(), n);
+    }
 }

@@ -65,6 +65,7 @@ mod waypoints;
 use std::path::{Path, PathBuf};
 
 pub use error::SceneError;
+pub use validate::MAX_DISPLACEMENT;
 
 /// What a run records besides the true cells' positions at every step.
 #[derive(Debug, Clone, Copy, PartialEq)]
