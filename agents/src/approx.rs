@@ -24,7 +24,11 @@
 //!   leader, so it does not change at step 1 and the sweep would stop there every step.
 //!   Fictitious cells sourced in the rings computed are refreshed after the last of them (the
 //!   others' sources did not change). In `f64` the rings are computed by the exact fast sweep
-//!   ([`RingField::compute_ring`]), so a history that is never truncated gives the exact bits.
+//!   ([`RingField::compute_ring`]), so a history that is never truncated gives the exact bits;
+//!   each ring is then read back to measure its change, which makes a ring computed about two
+//!   to three times as dear as in an exact step (measured, `agents/examples/approx_bench.rs`):
+//!   truncation pays where it skips most of the lattice (a large body early in a run). In
+//!   `f32` the change is measured while the ring is stored, for little more.
 //!
 //! Positions are `f64`: `X + u`, with each history's `u` converted to `f64` and summed in set
 //! order, and leader cells at `X + d_a(m)` of their own set (the `f64` prescribed value), as
@@ -53,10 +57,11 @@ pub enum Precision {
 pub struct Approximation {
     /// The number type of the displacement fields.
     pub precision: Precision,
-    /// Stop a history's sweep once `depth` consecutive rings (the law's fictitious depth: 1 for
-    /// FNI, else 2) have each changed by less than this this step (largest `|change|` over the
-    /// ring's cells and both components, lattice units); rings beyond keep their previous
-    /// step's values. Must be finite and greater than 0.
+    /// A tolerance `tol` (lattice units): stop a history's sweep once `depth` consecutive
+    /// rings (the law's fictitious depth: 1 for FNI, else 2) have each changed by less than
+    /// `tol` in the step (largest `|change|` over the ring's cells and both components, in the
+    /// field's precision); rings beyond keep their previous step's values. Must be finite and
+    /// greater than 0.
     pub truncate: Option<f64>,
 }
 
@@ -132,6 +137,47 @@ struct Truncated {
     known: [Vec<f64>; 2],
     /// A ring just computed, read back.
     fresh: [Vec<f64>; 2],
+    /// [`store_tracking`] compiled for the CPU.
+    track: TrackFn,
+}
+
+/// Stores `src` into `dst` and returns the largest `|src - dst|` ([`store_tracking`]).
+///
+/// # Safety
+/// The CPU must have the instructions the function was compiled for (see [`select_track`]).
+type TrackFn = unsafe fn(&mut [f64], &[f64]) -> f64;
+
+fn select_track(isa: Isa) -> TrackFn {
+    assert!(isa.available(), "{isa:?} is not available on this CPU");
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => track_avx512,
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => track_avx2,
+        _ => track_portable,
+    }
+}
+
+/// # Safety
+/// None beyond [`TrackFn`]'s (this variant runs anywhere).
+unsafe fn track_portable(dst: &mut [f64], src: &[f64]) -> f64 {
+    store_tracking::<f64, 8>(dst, src)
+}
+
+/// # Safety
+/// The CPU must have AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn track_avx512(dst: &mut [f64], src: &[f64]) -> f64 {
+    store_tracking::<f64, 16>(dst, src)
+}
+
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn track_avx2(dst: &mut [f64], src: &[f64]) -> f64 {
+    store_tracking::<f64, 16>(dst, src)
 }
 
 /// One history on the `f32` path.
@@ -206,6 +252,7 @@ impl ApproxEngine {
                             field: RingField::new(&grid, &rings, law, 0, all, isa),
                             known: [vec![0.0; cells], vec![0.0; cells]],
                             fresh: [vec![0.0; rings.widest()], vec![0.0; rings.widest()]],
+                            track: select_track(isa),
                             rings,
                             motion,
                             d: [0.0; 2],
@@ -414,10 +461,9 @@ impl Truncated {
             field.get_rings(&self.rings, r, r + 1, fx, fy);
             let mut change = 0.0f64;
             for (known, fresh) in self.known.iter_mut().zip([&*fx, &*fy]) {
-                for (k, &f) in known[a..b].iter_mut().zip(fresh) {
-                    change = change.max((f - *k).abs());
-                    *k = f;
-                }
+                let track = self.track;
+                // SAFETY: `select_track` chose `track` for an instruction set this CPU has.
+                change = change.max(unsafe { track(&mut known[a..b], fresh) });
             }
             last = r;
             if change < tol {
@@ -436,13 +482,11 @@ impl Truncated {
     }
 }
 
-/// The leader sets' rings and motions, checked as [`Engine::new`] checks them, and the leader
-/// cells as (row-major true index, set), sorted.
-#[allow(clippy::type_complexity)]
-fn leader_rings(
-    grid: &Grid,
-    scenario: &Scenario,
-) -> Result<(Vec<(Rings, Motion)>, Vec<(usize, usize)>), ModelError> {
+/// Each leader set's rings and motion, and the leader cells as (row-major true index, set).
+type LeaderSets = (Vec<(Rings, Motion)>, Vec<(usize, usize)>);
+
+/// The leader sets, checked as [`Engine::new`] checks them; leader cells sorted.
+fn leader_rings(grid: &Grid, scenario: &Scenario) -> Result<LeaderSets, ModelError> {
     if scenario.leaders.is_empty() {
         return Err(ModelError::NoLeaders);
     }
@@ -897,8 +941,8 @@ fn step_body<T: Real, const F: bool, const S: bool>(
         for run in runs {
             let (at, len) = (run.at as usize, run.len as usize);
             if tol.is_some() {
-                let cx = store_tracking(&mut x[at..at + len], &sx[off..off + len]);
-                let cy = store_tracking(&mut y[at..at + len], &sy[off..off + len]);
+                let cx = store_tracking::<T, LANES>(&mut x[at..at + len], &sx[off..off + len]);
+                let cy = store_tracking::<T, LANES>(&mut y[at..at + len], &sy[off..off + len]);
                 change = [change, cx, cy]
                     .into_iter()
                     .fold(T::ZERO, |a, b| if b > a { b } else { a });
@@ -1003,32 +1047,34 @@ fn targets<T: Real, const F: bool, const S: bool>(
     }
 }
 
-/// Stores `src` into `dst` and returns the largest `|src - dst|` (per-lane maxima, so it
-/// vectorises).
+/// Stores `src` into `dst` and returns the largest `|src - dst|`. Maxima are kept in `W`
+/// lanes and reduced pairwise, so no chain of dependent comparisons runs through the cells.
 #[inline(always)]
-fn store_tracking<T: Real>(dst: &mut [T], src: &[T]) -> T {
+fn store_tracking<T: Real, const W: usize>(dst: &mut [T], src: &[T]) -> T {
     let n = dst.len();
     let src = &src[..n];
-    let mut most = [T::ZERO; LANES];
-    let blocks = n / LANES * LANES;
-    for t in (0..blocks).step_by(LANES) {
-        let a: &mut [T; LANES] = (&mut dst[t..t + LANES]).try_into().expect("a block");
-        let b: &[T; LANES] = src[t..t + LANES].try_into().expect("a block");
-        for l in 0..LANES {
-            let c = (b[l] - a[l]).abs();
-            most[l] = if c > most[l] { c } else { most[l] };
+    let max = |a: T, b: T| if b > a { b } else { a };
+    let mut most = [T::ZERO; W];
+    let (dst_blocks, dst_tail) = dst.as_chunks_mut::<W>();
+    let (src_blocks, src_tail) = src.as_chunks::<W>();
+    for (a, b) in dst_blocks.iter_mut().zip(src_blocks) {
+        for l in 0..W {
+            most[l] = max(most[l], (b[l] - a[l]).abs());
             a[l] = b[l];
         }
     }
-    let mut m = most
-        .into_iter()
-        .fold(T::ZERO, |a, b| if b > a { b } else { a });
-    for t in blocks..n {
-        let c = (src[t] - dst[t]).abs();
-        m = if c > m { c } else { m };
-        dst[t] = src[t];
+    for ((m, a), &b) in most.iter_mut().zip(dst_tail).zip(src_tail) {
+        *m = max(*m, (b - *a).abs());
+        *a = b;
     }
-    m
+    let mut width = W / 2;
+    while width > 0 {
+        for l in 0..width {
+            most[l] = max(most[l], most[l + width]);
+        }
+        width /= 2;
+    }
+    most[0]
 }
 
 #[cfg(test)]

@@ -91,8 +91,8 @@ pub enum Command {
         /// `[approximate] precision`, else f64].
         #[arg(long, value_enum)]
         precision: Option<PrecisionArg>,
-        /// Approximate: end a step's sweep after the first ring that changed less than TOL
-        /// (one process).
+        /// Approximate: end a step's sweep once the law's depth of consecutive rings changed
+        /// less than TOL cells (one process).
         #[arg(long, value_name = "TOL")]
         truncate: Option<f64>,
         /// Approximate: agents use their neighbours' rings from K steps back (stale halos).

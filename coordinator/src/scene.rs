@@ -24,7 +24,7 @@
 //!
 //! # [approximate]         # optional; every mode is off unless set, and a run using one says so
 //! # precision = "f32"     # "f64" (default) | "f32": state held and computed in f32
-//! # truncate = 1e-9       # end a step's sweep after the first ring that changed less than this
+//! # truncate = 1e-9       # end a step's sweep once g consecutive rings changed less than this
 //! # halo_delay = 2        # stale halos: agents use their neighbours' rings from k steps back
 //! ```
 //!
@@ -119,7 +119,8 @@ pub fn power_of_two_at_most(q: f64) -> f64 {
 pub struct ApproxOptions {
     /// Hold and compute the state in `f32`.
     pub f32: bool,
-    /// End a history's sweep after the first ring whose largest change this step is below this.
+    /// End a history's sweep once `g` consecutive rings (the law's depth) each changed less
+    /// than this this step.
     pub truncate: Option<f64>,
     /// Stale halos: agents use their neighbours' rings from this many steps back (0 = exact).
     pub halo_delay: u32,
