@@ -943,7 +943,10 @@ fn run_inline(
             return Err(e.context(format!("recording step {m}")));
         }
         outcome.compute_ns += t.elapsed().as_nanos() as u64;
-        if let Some(rec) = recording.as_deref_mut() {
+        // A decimated recording skips the step: do not build what it would not write.
+        if let Some(rec) = recording.as_deref_mut()
+            && rec.records(m, m == steps)
+        {
             engine.positions_into(&mut positions);
             let report = StepReport {
                 step: m,
@@ -1019,7 +1022,9 @@ fn run_agents(
         }
         last_done = now;
         bar.set_position(report.step);
-        if let (Some(rec), Some(asm)) = (recording.as_deref_mut(), asm) {
+        if let (Some(rec), Some(asm)) = (recording.as_deref_mut(), asm)
+            && rec.records(report.step, report.step == steps)
+        {
             asm.positions_into(&report.ds, &mut positions);
             let ghosts = ghosts_wanted.then(|| asm.ghost_positions(&report.ds));
             rec.step(
