@@ -6,9 +6,8 @@
 
 mod common;
 
-use common::{collect_run, engine_run};
+use common::{Watchdog, collect_run, engine_run};
 use std::path::PathBuf;
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use swarm_agents::band::Assembler;
 use swarm_agents::shm::{
@@ -20,24 +19,6 @@ use swarm_agents::transport::{
 };
 use swarm_agents::wire::{Done, StepCmd, cmd};
 use swarm_agents::{Engine, Law, LeaderSpec, Motion, Scenario};
-
-/// Aborts the whole test binary if the test is still running after `limit`.
-struct Watchdog {
-    _done: mpsc::Sender<()>,
-}
-
-impl Watchdog {
-    fn new(name: &'static str, limit: Duration) -> Watchdog {
-        let (tx, rx) = mpsc::channel::<()>();
-        std::thread::spawn(move || {
-            if let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(limit) {
-                eprintln!("watchdog: test `{name}` still running after {limit:?}; aborting");
-                std::process::abort();
-            }
-        });
-        Watchdog { _done: tx }
-    }
-}
 
 /// A scenario file in a temporary directory, removed on drop.
 struct ScenarioFile {

@@ -13,9 +13,8 @@
 
 mod common;
 
-use common::{collect_run, engine_run};
+use common::{Watchdog, collect_run, engine_run};
 use std::path::PathBuf;
-use std::sync::mpsc;
 use std::time::Duration;
 use swarm_agents::band::{MAX_HALO_DELAY, partition};
 use swarm_agents::law::{FIRST_OFFSETS, SECOND_OFFSETS};
@@ -436,25 +435,6 @@ fn a_halo_delay_above_the_maximum_panics_in_the_core() {
 // ---------------------------------------------------------------------------------------------
 // Shared memory
 // ---------------------------------------------------------------------------------------------
-
-/// Aborts the whole test binary if the test is still running after `limit` (the agents notice
-/// their parent is gone and exit).
-struct Watchdog {
-    _done: mpsc::Sender<()>,
-}
-
-impl Watchdog {
-    fn new(name: &'static str, limit: Duration) -> Watchdog {
-        let (tx, rx) = mpsc::channel::<()>();
-        std::thread::spawn(move || {
-            if let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(limit) {
-                eprintln!("watchdog: test `{name}` still running after {limit:?}; aborting");
-                std::process::abort();
-            }
-        });
-        Watchdog { _done: tx }
-    }
-}
 
 fn shm_options(scene: PathBuf, agents: usize, window: usize, delay: u32) -> ShmOptions {
     ShmOptions {

@@ -334,3 +334,24 @@ pub fn collect_run(
     assert_eq!(done, steps);
     Ok(out)
 }
+
+/// Aborts the whole test binary if the test is still running after `limit`: a watchdog instead
+/// of a hang (agent processes notice their parent is gone and exit).
+pub struct Watchdog {
+    _done: std::sync::mpsc::Sender<()>,
+}
+
+impl Watchdog {
+    /// Starts the watchdog for test `name`; it stands down when dropped.
+    pub fn new(name: &'static str, limit: Duration) -> Watchdog {
+        use std::sync::mpsc;
+        let (tx, rx) = mpsc::channel::<()>();
+        std::thread::spawn(move || {
+            if let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(limit) {
+                eprintln!("watchdog: test `{name}` still running after {limit:?}; aborting");
+                std::process::abort();
+            }
+        });
+        Watchdog { _done: tx }
+    }
+}
