@@ -357,8 +357,8 @@ impl BlockCore {
 pub struct Assembler {
     grid: Grid,
     histories: Vec<(Rings, Bounds)>,
-    /// Per history, the row-major true index of every cell in ring order.
-    row_major: Vec<Vec<u32>>,
+    /// Per history and agent, where the block's cells go in the row-major fields.
+    stretches: Vec<Vec<Vec<Stretch>>>,
     /// Leader cells as (row-major true index, set), sorted.
     leader_cells: Vec<(usize, usize)>,
     fields: Vec<(Vec<f64>, Vec<f64>)>,
@@ -388,15 +388,23 @@ impl Assembler {
             .map(|_| (vec![0.0; n * n], vec![0.0; n * n]))
             .collect();
         let (stride, d) = (grid.stride(), grid.depth());
-        let row_major = histories
+        let stretches = histories
             .iter()
-            .map(|(rings, _)| {
-                rings
+            .map(|(rings, bounds)| {
+                // The row-major true index of every cell in ring order.
+                let row_major: Vec<u32> = rings
                     .rings(0, rings.max_ring() + 1)
                     .iter()
                     .map(|&k| {
                         let k = k as usize;
                         ((k / stride - d) * n + (k % stride - d)) as u32
+                    })
+                    .collect();
+                (0..agents)
+                    .map(|a| {
+                        let from = rings.count(0, bounds[a]);
+                        let to = rings.count(0, bounds[a + 1]);
+                        stretches(&row_major[from..to], n)
                     })
                     .collect()
             })
@@ -404,7 +412,7 @@ impl Assembler {
         Ok(Assembler {
             grid,
             histories,
-            row_major,
+            stretches,
             leader_cells,
             fields,
         })
@@ -421,22 +429,37 @@ impl Assembler {
     /// Stores agent `agent`'s block.
     pub fn apply_block(&mut self, agent: usize, msg: &[f64]) {
         let mut at = 0;
-        for (((rings, bounds), rm), (fx, fy)) in self
+        for (((rings, bounds), st), (fx, fy)) in self
             .histories
             .iter()
-            .zip(&self.row_major)
+            .zip(&self.stretches)
             .zip(&mut self.fields)
         {
-            let from = rings.count(0, bounds[agent]);
             let c = rings.count(bounds[agent], bounds[agent + 1]);
             assert!(
                 at + 2 * c <= msg.len(),
                 "block of the wrong length from agent {agent}"
             );
             let (xs, ys) = msg[at..at + 2 * c].split_at(c);
-            for ((&q, &x), &y) in rm[from..from + c].iter().zip(xs).zip(ys) {
-                fx[q as usize] = x;
-                fy[q as usize] = y;
+            for s in &st[agent] {
+                let (src, dst, len) = (s.src as usize, s.dst as usize, s.len as usize);
+                let (xs, ys) = (&xs[src..src + len], &ys[src..src + len]);
+                if s.step == 1 {
+                    fx[dst..dst + len].copy_from_slice(xs);
+                    fy[dst..dst + len].copy_from_slice(ys);
+                } else {
+                    let step = s.step as usize;
+                    let end = dst + (len - 1) * step + 1;
+                    for ((fx, fy), (&x, &y)) in fx[dst..end]
+                        .iter_mut()
+                        .step_by(step)
+                        .zip(fy[dst..end].iter_mut().step_by(step))
+                        .zip(xs.iter().zip(ys))
+                    {
+                        *fx = x;
+                        *fy = y;
+                    }
+                }
             }
             at += 2 * c;
         }
@@ -542,5 +565,133 @@ impl Assembler {
                 (gi as i64, gj as i64, gi as f64 + u[0], gj as f64 + u[1])
             })
             .collect()
+    }
+}
+
+/// A stretch of a block stored into the row-major fields: the block's cells `src..src + len`
+/// (ring order) go to row-major indices `dst, dst + step, ..`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Stretch {
+    src: u32,
+    dst: u32,
+    len: u32,
+    step: u32,
+}
+
+/// Side of the square tiles of the row-major fields that [`stretches`] visits one at a time.
+const TILE: usize = 32;
+
+/// The stretches that store a block whose `k`-th cell (ring order) goes to row-major index
+/// `row_major[k]`, tile by tile of the `n x n` fields.
+///
+/// Ring order crosses rows: a corner leader's ring is a column and a row, so storing a block in
+/// ring order writes one cell per row of a column, 16 KiB apart at N = 1024, a page and a cache
+/// line per cell. Visiting the destination in `TILE x TILE` tiles (ring order kept within a tile)
+/// keeps the pages and lines a tile touches few enough to stay cached; within a tile, cells
+/// that are consecutive in the block and equally spaced in the fields (a row segment, step 1; a
+/// column segment, step `n`) become one stretch.
+fn stretches(row_major: &[u32], n: usize) -> Vec<Stretch> {
+    let tiles_per_row = n.div_ceil(TILE);
+    let tile_of = |q: u32| {
+        let q = q as usize;
+        (q / n / TILE) * tiles_per_row + (q % n) / TILE
+    };
+    // Counting sort of the block's cells by tile, stable: ring order within a tile.
+    let mut start = vec![0u32; tiles_per_row * tiles_per_row + 1];
+    for &q in row_major {
+        start[tile_of(q) + 1] += 1;
+    }
+    for t in 1..start.len() {
+        start[t] += start[t - 1];
+    }
+    let mut sorted = vec![0u32; row_major.len()];
+    for (k, &q) in row_major.iter().enumerate() {
+        let t = tile_of(q);
+        sorted[start[t] as usize] = k as u32;
+        start[t] += 1;
+    }
+    let mut out: Vec<Stretch> = Vec::new();
+    for &k in &sorted {
+        let q = row_major[k as usize];
+        if let Some(s) = out.last_mut() {
+            let last = s.dst + (s.len - 1) * s.step;
+            let next_in_block = k == s.src + s.len;
+            if next_in_block && s.len == 1 && q > last {
+                s.step = q - last;
+                s.len = 2;
+                continue;
+            }
+            if next_in_block && s.len > 1 && q == last + s.step {
+                s.len += 1;
+                continue;
+            }
+        }
+        out.push(Stretch {
+            src: k,
+            dst: q,
+            len: 1,
+            step: 1,
+        });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The stretches of a block cover each of its cells exactly once, at its own row-major index.
+    fn check(row_major: &[u32], n: usize) {
+        let mut seen = vec![None; row_major.len()];
+        for s in stretches(row_major, n) {
+            assert!(s.len >= 1 && s.step >= 1);
+            for t in 0..s.len {
+                let k = (s.src + t) as usize;
+                assert!(seen[k].is_none(), "cell {k} stored twice");
+                seen[k] = Some(s.dst + t * s.step);
+            }
+        }
+        for (k, (&q, got)) in row_major.iter().zip(&seen).enumerate() {
+            assert_eq!(*got, Some(q), "cell {k} of the block");
+        }
+    }
+
+    #[test]
+    fn stretches_store_every_cell_where_it_belongs() {
+        for (n, cells) in [
+            (3usize, vec![(0u32, 0u32)]),
+            (37, vec![(36, 0)]),
+            (70, vec![(35, 20)]),
+        ] {
+            for law in [crate::Law::FNI, crate::Law::MI] {
+                let grid = Grid::new(n, law.depth()).unwrap();
+                let rings = Rings::new(&grid, &cells).unwrap();
+                let (stride, d) = (grid.stride(), grid.depth());
+                let rm: Vec<u32> = rings
+                    .rings(0, rings.max_ring() + 1)
+                    .iter()
+                    .map(|&k| ((k as usize / stride - d) * n + (k as usize % stride - d)) as u32)
+                    .collect();
+                for agents in 1..=3.min((rings.max_ring() + 1) / law.depth()) {
+                    let b = partition(&rings, agents, law.depth()).unwrap();
+                    for a in 0..agents {
+                        let (from, to) = (rings.count(0, b[a]), rings.count(0, b[a + 1]));
+                        check(&rm[from..to], n);
+                    }
+                }
+            }
+        }
+        // Orders no ring produces: reversed, strided both ways, scattered.
+        let n = 50;
+        let rev: Vec<u32> = (0..(n * n) as u32).rev().collect();
+        check(&rev, n);
+        let cols: Vec<u32> = (0..n)
+            .flat_map(|i| (0..n).map(move |j| (j * n + i) as u32))
+            .collect();
+        check(&cols, n);
+        let scattered: Vec<u32> = (0..(n * n) as u32)
+            .map(|k| (k * 7919) % (n * n) as u32)
+            .collect();
+        check(&scattered, n);
     }
 }
