@@ -475,6 +475,19 @@ impl Assembler {
         let n = self.grid.size();
         out.clear();
         out.resize(2 * n * n, 0.0);
+        self.write_positions(ds, out);
+    }
+
+    /// Number of sets (histories).
+    pub fn sets(&self) -> usize {
+        self.histories.len()
+    }
+
+    /// [`Assembler::positions_into`] into a slice of exactly `2 * size * size` values, such as
+    /// a loaned shared-memory sample: every value is written.
+    pub fn write_positions(&self, ds: &[[f64; 2]], out: &mut [f64]) {
+        let n = self.grid.size();
+        assert_eq!(out.len(), 2 * n * n, "a configuration of {n} x {n} cells");
         // Row by row without divisions: the sum over histories in set order, then `X + u`
         // (the same operations, in the same order, as the engine's), then the leader cells.
         for (j, row) in out.chunks_exact_mut(2 * n).enumerate() {

@@ -351,10 +351,18 @@ impl Engine {
     pub fn positions_into(&self, out: &mut Vec<f64>) {
         let n = self.grid.size();
         out.clear();
-        out.reserve(2 * n * n);
+        out.resize(2 * n * n, 0.0);
+        self.write_positions(out);
+    }
+
+    /// [`Engine::positions_into`] into a slice of exactly `2 * size * size` values, such as a
+    /// loaned shared-memory sample: every value is written.
+    pub fn write_positions(&self, out: &mut [f64]) {
+        let n = self.grid.size();
+        assert_eq!(out.len(), 2 * n * n, "a configuration of {n} x {n} cells");
         let mut leaders = self.leader_cells.iter().peekable();
-        for j in 0..n {
-            for i in 0..n {
+        for (j, row) in out.chunks_exact_mut(2 * n).enumerate() {
+            for (i, p) in row.chunks_exact_mut(2).enumerate() {
                 let k = j * n + i;
                 let leader = match leaders.peek() {
                     Some(&&(lk, set)) if lk == k => {
@@ -364,8 +372,8 @@ impl Engine {
                     _ => None,
                 };
                 let u = self.displacement_at(k, i, j, leader);
-                out.push(i as f64 + u[0]);
-                out.push(j as f64 + u[1]);
+                p[0] = i as f64 + u[0];
+                p[1] = j as f64 + u[1];
             }
         }
     }

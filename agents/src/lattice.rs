@@ -1,7 +1,6 @@
 //! Lattice geometry: true cells, the fictitious frame around them, and leader rings.
 
 use crate::ModelError;
-use std::collections::VecDeque;
 
 /// A cell by reference indices `(i, j)`: `i` grows to the right (x), `j` upwards (y).
 pub type Cell = (u32, u32);
@@ -123,8 +122,7 @@ impl Rings {
         if set.is_empty() {
             return Err(ModelError::EmptyLeaderSet);
         }
-        let mut ring_of = vec![u32::MAX; n * n];
-        let mut queue = VecDeque::with_capacity(set.len());
+        let mut ring_of = vec![FAR; n * n];
         for &(i, j) in set {
             let (i, j) = (i as usize, j as usize);
             if i >= n || j >= n {
@@ -142,26 +140,8 @@ impl Rings {
                 });
             }
             ring_of[k] = 0;
-            queue.push_back(k);
         }
-        // Breadth-first search with king moves: on a square (convex) lattice the number of king
-        // moves to the set is exactly the Chebyshev distance to its nearest cell.
-        while let Some(k) = queue.pop_front() {
-            let (i, j) = ((k % n) as isize, (k / n) as isize);
-            let next = ring_of[k] + 1;
-            for dj in -1..=1 {
-                for di in -1..=1 {
-                    let (a, b) = (i + di, j + dj);
-                    if (0..n as isize).contains(&a) && (0..n as isize).contains(&b) {
-                        let q = b as usize * n + a as usize;
-                        if ring_of[q] == u32::MAX {
-                            ring_of[q] = next;
-                            queue.push_back(q);
-                        }
-                    }
-                }
-            }
-        }
+        chessboard_transform(&mut ring_of, n);
         let rings = *ring_of.iter().max().expect("non-empty") as usize;
         let mut counts = vec![0usize; rings + 2];
         for &r in &ring_of {
@@ -173,10 +153,11 @@ impl Rings {
         let starts = counts.clone();
         let mut fill = counts;
         let mut order = vec![0u32; n * n];
-        for j in 0..n {
-            for i in 0..n {
-                let r = ring_of[j * n + i] as usize;
-                order[fill[r]] = grid.index(i as isize, j as isize) as u32;
+        for (j, row) in ring_of.chunks_exact(n).enumerate() {
+            let first = grid.index(0, j as isize) as u32;
+            for (i, &r) in row.iter().enumerate() {
+                let r = r as usize;
+                order[fill[r]] = first + i as u32;
                 fill[r] += 1;
             }
         }
@@ -222,6 +203,59 @@ impl Rings {
     }
 }
 
+/// "Not reached yet" in [`chessboard_transform`]: larger than any distance, with room for `+ 1`.
+const FAR: u32 = u32::MAX / 2;
+
+/// Replaces every cell of the `n x n` row-major field `d` that is not 0 by its Chebyshev
+/// distance to the nearest 0 (cells hold 0 or [`FAR`] on entry, at least one 0).
+///
+/// The two-pass chamfer transform with the 3 x 3 mask of unit weights, which is exact for the
+/// chessboard metric (Rosenfeld and Pfaltz, 1966): the forward pass takes each cell's minimum
+/// over its already visited neighbours (the row below, then the left neighbour), the backward
+/// pass the same over the other four. Each pass's row-to-row part is a plain minimum over three
+/// shifted slices, so it vectorises; only the scan along a row is sequential.
+fn chessboard_transform(d: &mut [u32], n: usize) {
+    let sweep_rows = |d: &mut [u32], prev: usize, cur: usize| {
+        let (a, b) = if prev < cur {
+            let (lo, hi) = d.split_at_mut(cur * n);
+            (&lo[prev * n..prev * n + n], &mut hi[..n])
+        } else {
+            let (lo, hi) = d.split_at_mut(prev * n);
+            (&hi[..n], &mut lo[cur * n..cur * n + n])
+        };
+        // The three neighbours in the previous row: i - 1, i, i + 1 (clipped at the edges).
+        b[0] = b[0].min(a[0] + 1).min(a[1.min(n - 1)] + 1);
+        for i in 1..n - 1 {
+            b[i] = b[i].min(a[i - 1].min(a[i]).min(a[i + 1]) + 1);
+        }
+        if n > 1 {
+            b[n - 1] = b[n - 1].min(a[n - 2].min(a[n - 1]) + 1);
+        }
+    };
+    let scan_left = |row: &mut [u32]| {
+        for i in 1..row.len() {
+            row[i] = row[i].min(row[i - 1] + 1);
+        }
+    };
+    let scan_right = |row: &mut [u32]| {
+        for i in (0..row.len() - 1).rev() {
+            row[i] = row[i].min(row[i + 1] + 1);
+        }
+    };
+    // Forward: rows upwards, each row's left neighbour.
+    scan_left(&mut d[..n]);
+    for j in 1..n {
+        sweep_rows(d, j - 1, j);
+        scan_left(&mut d[j * n..j * n + n]);
+    }
+    // Backward: rows downwards, each row's right neighbour.
+    scan_right(&mut d[(n - 1) * n..]);
+    for j in (0..n - 1).rev() {
+        sweep_rows(d, j + 1, j);
+        scan_right(&mut d[j * n..j * n + n]);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -243,6 +277,87 @@ mod tests {
         }
         let total: usize = (0..=rings.max_ring()).map(|r| rings.ring(r).len()).sum();
         assert_eq!(total, 49);
+    }
+
+    /// Chebyshev distance of every cell to `set` by brute force, row-major.
+    fn brute(n: usize, set: &[Cell]) -> Vec<u32> {
+        (0..n * n)
+            .map(|k| {
+                let (i, j) = ((k % n) as i64, (k / n) as i64);
+                set.iter()
+                    .map(|&(a, b)| (i - a as i64).abs().max((j - b as i64).abs()))
+                    .min()
+                    .unwrap() as u32
+            })
+            .collect()
+    }
+
+    #[test]
+    fn rings_match_brute_force_on_many_sets() {
+        // A small xorshift generator: many sizes, set sizes and shapes, deterministic.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move |m: u64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state % m
+        };
+        for case in 0..400 {
+            let n = 2 + next(40) as usize;
+            let want_cells = 1 + next(if case % 4 == 0 { 12 } else { 3 }) as usize;
+            let mut set: Vec<Cell> = Vec::new();
+            while set.len() < want_cells.min(n * n) {
+                let c = (next(n as u64) as u32, next(n as u64) as u32);
+                if !set.contains(&c) {
+                    set.push(c);
+                }
+            }
+            for depth in [1, 2] {
+                let g = Grid::new(n, depth).unwrap();
+                let rings = Rings::new(&g, &set).unwrap();
+                let want = brute(n, &set);
+                for k in 0..n * n {
+                    assert_eq!(
+                        rings.ring_of(&g, k % n, k / n) as u32,
+                        want[k],
+                        "n {n}, set {set:?}, cell ({}, {})",
+                        k % n,
+                        k / n
+                    );
+                }
+                // Every ring lists its cells once, row-major, and nothing else.
+                let max = *want.iter().max().unwrap() as usize;
+                assert_eq!(rings.max_ring(), max);
+                for r in 0..=max {
+                    let expect: Vec<u32> = (0..n * n)
+                        .filter(|&k| want[k] as usize == r)
+                        .map(|k| g.index((k % n) as isize, (k / n) as isize) as u32)
+                        .collect();
+                    assert_eq!(rings.ring(r), &expect[..], "n {n}, set {set:?}, ring {r}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_sets_are_refused() {
+        let g = Grid::new(4, 1).unwrap();
+        assert!(matches!(
+            Rings::new(&g, &[]),
+            Err(ModelError::EmptyLeaderSet)
+        ));
+        assert!(matches!(
+            Rings::new(&g, &[(4, 0)]),
+            Err(ModelError::CellOutside {
+                i: 4,
+                j: 0,
+                size: 4
+            })
+        ));
+        assert!(matches!(
+            Rings::new(&g, &[(1, 2), (1, 2)]),
+            Err(ModelError::RepeatedCell { i: 1, j: 2 })
+        ));
     }
 
     #[test]

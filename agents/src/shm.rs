@@ -876,6 +876,15 @@ impl ShmCoordinator {
     /// Creates the run's services, spawns `opts.agents` agent processes and waits until every
     /// one reports ready (at most [`HANDSHAKE_TIMEOUT`]).
     pub fn spawn(opts: &ShmOptions) -> Result<ShmCoordinator, LinkError> {
+        let mut me = ShmCoordinator::launch(opts)?;
+        me.wait_ready()?;
+        Ok(me)
+    }
+
+    /// [`ShmCoordinator::spawn`] without the wait: the agents build their blocks while the
+    /// caller prepares its side; [`ShmCoordinator::wait_ready`] must come before any command.
+    /// Dropped before that, it stops and reaps the agents like a started run.
+    pub fn launch(opts: &ShmOptions) -> Result<ShmCoordinator, LinkError> {
         if opts.halo_delay > MAX_HALO_DELAY {
             return Err(LinkError::transport(
                 "starting a shared-memory run",
@@ -999,11 +1008,12 @@ impl ShmCoordinator {
             me.children.push(child);
             me.statuses.push(None);
         }
-        me.handshake()?;
         Ok(me)
     }
 
-    fn handshake(&mut self) -> Result<(), LinkError> {
+    /// Waits until every agent of a [`ShmCoordinator::launch`] reports ready (at most
+    /// [`HANDSHAKE_TIMEOUT`]), then connects this side's ports to theirs.
+    pub fn wait_ready(&mut self) -> Result<(), LinkError> {
         let started = Instant::now();
         let mut ready = vec![false; self.agents];
         loop {

@@ -172,3 +172,42 @@ fn assembled_state_and_ghosts_equal_the_engines() {
         assert_eq!(&e.ghost_positions(), gh, "ghosts at step {}", st.step);
     }
 }
+
+#[test]
+fn a_fresh_assembler_is_the_engines_first_configuration() {
+    // `swarm run` over agents records C(0) and the first checkpoint from a fresh assembler,
+    // not from an engine: both must be the fresh engine's, bit for bit, superposed sets too.
+    use swarm_agents::{Law, LeaderSpec, Motion};
+    let s = Scenario {
+        size: 10,
+        law: Law::FNI,
+        leaders: vec![
+            LeaderSpec {
+                cells: vec![(3, 4), (3, 5)],
+                motion: Motion::uniform(0.05, [1.0, 0.0], None).unwrap(),
+            },
+            LeaderSpec {
+                cells: vec![(9, 9)],
+                motion: Motion::uniform(0.02, [0.0, -1.0], None).unwrap(),
+            },
+        ],
+    };
+    let e = Engine::new(&s).unwrap();
+    for agents in 1..=3 {
+        let asm = Assembler::new(&s, agents).unwrap();
+        assert_eq!(asm.sets(), 2);
+        let ds = vec![[0.0, 0.0]; asm.sets()];
+        assert_eq!(e.leader_displacements(), ds);
+        let mut conf = vec![f64::NAN; 2 * 10 * 10];
+        asm.write_positions(&ds, &mut conf);
+        let want = e.positions();
+        assert!(
+            conf.iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "C(0) with {agents} agents"
+        );
+        assert_eq!(asm.state(0, &ds), e.state(), "state with {agents} agents");
+        assert_eq!(asm.ghost_positions(&ds), e.ghost_positions());
+    }
+}

@@ -10,7 +10,7 @@ use swarm_agents::approx::{ApproxEngine, Approximation, Precision};
 use swarm_agents::band::Assembler;
 use swarm_agents::threads::ThreadsCoordinator;
 use swarm_agents::transport::{DriveError, DriveOptions, StepReport, drive};
-use swarm_agents::{Engine, Grid, Rings, Scenario};
+use swarm_agents::{Engine, Grid, Rings, Scenario, SweepPath};
 use swarm_recorder::{Compression, LogHeader, LogWriter, StepInfo, WriterOptions};
 
 /// Fewest cells an agent should own: below this a step costs less than the halo exchange.
@@ -337,10 +337,63 @@ impl Lossy {
             None => values,
             Some(q) => {
                 scratch.clear();
-                scratch.extend(values.iter().map(|v| (v / q).round() * q));
+                scratch.extend_from_slice(values);
+                Lossy::quantise(q, scratch);
                 scratch
             }
         }
+    }
+
+    /// Rounds `values` in place to multiples of `q`.
+    fn quantise(q: f64, values: &mut [f64]) {
+        for v in values {
+            *v = (*v / q).round() * q;
+        }
+    }
+}
+
+/// What the first record, `C(0)`, is read from: the engine of a single-process run, or the
+/// assembler of an agents run (whose blocks are all at rest until the first step).
+pub trait Initial {
+    /// Every set's leader displacement at step 0.
+    fn leader_displacements(&self) -> Vec<[f64; 2]>;
+    /// Writes `C(0)` into `out` (`2 * size * size` values).
+    fn write_positions(&self, out: &mut [f64]);
+    /// The fictitious cells at step 0.
+    fn ghost_positions(&self) -> Vec<(i64, i64, f64, f64)>;
+    /// The state at step 0 (the first checkpoint).
+    fn state(&self) -> swarm_agents::EngineState;
+}
+
+impl Initial for Engine {
+    fn leader_displacements(&self) -> Vec<[f64; 2]> {
+        Engine::leader_displacements(self)
+    }
+    fn write_positions(&self, out: &mut [f64]) {
+        Engine::write_positions(self, out)
+    }
+    fn ghost_positions(&self) -> Vec<(i64, i64, f64, f64)> {
+        Engine::ghost_positions(self)
+    }
+    fn state(&self) -> swarm_agents::EngineState {
+        Engine::state(self)
+    }
+}
+
+/// A fresh assembler is `C(0)`: every block at rest, every set at zero displacement (as a
+/// fresh [`Engine`]).
+impl Initial for Assembler {
+    fn leader_displacements(&self) -> Vec<[f64; 2]> {
+        vec![[0.0, 0.0]; self.sets()]
+    }
+    fn write_positions(&self, out: &mut [f64]) {
+        Assembler::write_positions(self, &Initial::leader_displacements(self), out)
+    }
+    fn ghost_positions(&self) -> Vec<(i64, i64, f64, f64)> {
+        Assembler::ghost_positions(self, &Initial::leader_displacements(self))
+    }
+    fn state(&self) -> swarm_agents::EngineState {
+        Assembler::state(self, 0, &Initial::leader_displacements(self))
     }
 }
 
@@ -370,7 +423,7 @@ impl Recording {
         path: &Path,
         header: &LogHeader,
         compression: Compression,
-        initial: &Engine,
+        initial: &dyn Initial,
     ) -> Result<Recording> {
         let opts = WriterOptions {
             compression,
@@ -385,7 +438,7 @@ impl Recording {
         header: &LogHeader,
         opts: &WriterOptions,
         lossy: Lossy,
-        initial: &Engine,
+        initial: &dyn Initial,
     ) -> Result<Recording> {
         let writer = LogWriter::create(path, header, opts)
             .with_context(|| format!("creating the log {}", path.display()))?;
@@ -399,7 +452,7 @@ impl Recording {
     pub fn spawn_process(
         opts: &swarm_recorder::process::RecorderOptions,
         lossy: Lossy,
-        initial: &Engine,
+        initial: &dyn Initial,
     ) -> Result<Recording> {
         let p = swarm_recorder::process::RecorderProcess::spawn(opts)
             .with_context(|| format!("starting the recorder for {}", opts.out.display()))?;
@@ -413,7 +466,7 @@ impl Recording {
         Ok(rec)
     }
 
-    fn initial(&mut self, header: &LogHeader, initial: &Engine) -> Result<()> {
+    fn initial(&mut self, header: &LogHeader, initial: &dyn Initial) -> Result<()> {
         let report = StepReport {
             step: 0,
             ds: initial.leader_displacements(),
@@ -422,9 +475,14 @@ impl Recording {
             latency_ns: 0,
         };
         let ghosts = header.record_ghosts.then(|| initial.ghost_positions());
-        self.step(true, &report, &initial.positions(), ghosts, &mut || {
-            Some(initial.state())
-        })
+        self.step_with(
+            true,
+            &report,
+            header.configuration_len(),
+            &mut |out| initial.write_positions(out),
+            ghosts,
+            &mut || Some(initial.state()),
+        )
     }
 
     /// Continues a log whose writer already holds steps up to the last one ended (`swarm
@@ -462,12 +520,40 @@ impl Recording {
         ghosts: Option<Vec<(i64, i64, f64, f64)>>,
         state: &mut dyn FnMut() -> Option<swarm_agents::EngineState>,
     ) -> Result<()> {
+        self.step_with(
+            last,
+            report,
+            positions.len(),
+            &mut |out| out.copy_from_slice(positions),
+            ghosts,
+            state,
+        )
+    }
+
+    /// [`Recording::step`] with the configuration's `len` values written by `fill` where they
+    /// are recorded from: a recorder process's shared-memory sample (no copy of the
+    /// configuration in this process), or this process's buffer for its own writer.
+    pub fn step_with(
+        &mut self,
+        last: bool,
+        report: &StepReport,
+        len: usize,
+        fill: &mut dyn FnMut(&mut [f64]),
+        ghosts: Option<Vec<(i64, i64, f64, f64)>>,
+        state: &mut dyn FnMut() -> Option<swarm_agents::EngineState>,
+    ) -> Result<()> {
         let m = report.step;
         if !self.lossy.records(m, last) {
             return Ok(());
         }
         let t = Instant::now();
-        let positions = self.lossy.apply(positions, &mut self.scratch);
+        let quantum = self.lossy.quantum;
+        let mut fill = |out: &mut [f64]| {
+            fill(out);
+            if let Some(q) = quantum {
+                Lossy::quantise(q, out);
+            }
+        };
         let ghosts = match (ghosts, self.lossy.quantum) {
             (Some(g), Some(q)) => Some(
                 g.into_iter()
@@ -484,7 +570,10 @@ impl Recording {
         };
         match &mut self.backend {
             Backend::Inline(w) => {
-                w.write_configuration(m, positions)?;
+                self.scratch.clear();
+                self.scratch.resize(len, 0.0);
+                fill(&mut self.scratch);
+                w.write_configuration(m, &self.scratch)?;
                 w.write_step_info(&info)?;
                 if let Some(g) = ghosts {
                     w.write_ghosts(m, &g)?;
@@ -499,7 +588,7 @@ impl Recording {
                 w.end_step(m)?;
             }
             Backend::Process(p) => {
-                p.configuration(positions, &info)?;
+                p.configuration_with(len, &info, &mut fill)?;
                 if let Some(g) = ghosts {
                     p.ghosts(m, &g)?;
                 }
@@ -653,15 +742,42 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
     let out = req
         .record
         .then(|| req.out.clone().unwrap_or_else(|| default_out(&req.scene)));
-    let engine = Engine::new(scenario).context("building the engine")?;
+    // A single-process run builds its engine (the reference path's when an approximate sweep
+    // replaces it: only C(0) and the ring counts are taken from it); an agents run builds the
+    // assembler of their blocks, which also gives C(0), the first record.
+    let start = if transport == TransportKind::Inline {
+        let path = if config.approx.needs_approx_engine() {
+            SweepPath::Reference
+        } else {
+            SweepPath::Fast
+        };
+        Start::Engine(Box::new(
+            Engine::with_path(scenario, path).context("building the engine")?,
+        ))
+    } else {
+        // Agent processes first: they build their blocks while this process builds its side.
+        let launched = match transport {
+            TransportKind::Threads => None,
+            _ => Some(crate::shm_run::launch_shm(
+                &config,
+                agents,
+                req.window,
+                out.is_some(),
+            )?),
+        };
+        Start::Agents(Box::new(Assembler::new(scenario, agents)?), launched)
+    };
+    let initial: &dyn Initial = match &start {
+        Start::Engine(e) => e.as_ref(),
+        Start::Agents(a, _) => a.as_ref(),
+    };
     let mut recording = match &out {
         Some(path) if req.recorder == RecorderKind::Process => {
-            let virtual_per_step = if config.record.virtual_configs {
-                (0..engine.sets())
+            let virtual_per_step = match &start {
+                Start::Engine(engine) if config.record.virtual_configs => (0..engine.sets())
                     .map(|a| engine.rings(a).max_ring() + 1)
-                    .sum()
-            } else {
-                0
+                    .sum(),
+                _ => 0,
             };
             let opts = swarm_recorder::process::RecorderOptions {
                 exe: crate::shm_run::sibling_exe("swarm-recorder")?,
@@ -675,7 +791,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             Some(Recording::spawn_process(
                 &opts,
                 Lossy::of(&config.record),
-                &engine,
+                initial,
             )?)
         }
         Some(path) => Some(Recording::create_with(
@@ -687,11 +803,11 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                 ..WriterOptions::default()
             },
             Lossy::of(&config.record),
-            &engine,
+            initial,
         )?),
         None => None,
     };
-    let mut source = Source::new(&engine, &req.live_service, req.live_timeout)?;
+    let mut source = Source::new(scenario, &req.live_service, req.live_timeout)?;
     let stop = stop_flag()?;
     let bar = progress_bar(req.progress, steps);
     let mut outcome = RunOutcome {
@@ -723,8 +839,8 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         approximate: config.approximations(),
     };
     let started = Instant::now();
-    match transport {
-        TransportKind::Inline => run_inline(
+    match start {
+        Start::Engine(engine) => run_inline(
             if config.approx.needs_approx_engine() {
                 let approx = Approximation {
                     precision: if config.approx.f32 {
@@ -739,7 +855,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                     ApproxEngine::new(scenario, approx).context("building the engine")?,
                 ))
             } else {
-                Inline::Exact(Box::new(engine))
+                Inline::Exact(engine)
             },
             steps,
             &mut source,
@@ -749,8 +865,10 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             &bar,
             &mut outcome,
         )?,
-        _ => run_agents(
+        Start::Agents(assembler, launched) => run_agents(
             &config,
+            *assembler,
+            launched,
             agents,
             transport,
             req.window,
@@ -806,10 +924,10 @@ impl std::fmt::Debug for Source {
 }
 
 impl Source {
-    /// A source for `engine`'s sets; subscribes to `live_service` if any set is live.
-    pub fn new(engine: &Engine, live_service: &str, timeout: Duration) -> Result<Source> {
-        let live_sets: Vec<u32> = (0..engine.sets())
-            .filter(|&a| engine.motion(a).is_live())
+    /// A source for `scenario`'s sets; subscribes to `live_service` if any set is live.
+    pub fn new(scenario: &Scenario, live_service: &str, timeout: Duration) -> Result<Source> {
+        let live_sets: Vec<u32> = (0..scenario.leaders.len())
+            .filter(|&a| scenario.leaders[a].motion.is_live())
             .map(|a| a as u32)
             .collect();
         let live = if live_sets.is_empty() {
@@ -823,9 +941,7 @@ impl Source {
             Some(src)
         };
         Ok(Source {
-            motions: (0..engine.sets())
-                .map(|a| engine.motion(a).clone())
-                .collect(),
+            motions: scenario.leaders.iter().map(|l| l.motion.clone()).collect(),
             live_sets,
             live,
             timeout,
@@ -853,6 +969,15 @@ impl Source {
         }
         Ok(ds)
     }
+}
+
+/// What a run starts from: the engine of a single-process run, or the assembler of an agents
+/// run's blocks.
+enum Start {
+    Engine(Box<Engine>),
+    /// The assembler, and the agent processes when they run over shared memory (launched
+    /// before anything else is built, so that their start-up overlaps this process's).
+    Agents(Box<Assembler>, Option<crate::shm_run::LaunchedAgents>),
 }
 
 /// The engine of a single-process run: the exact law, or an approximate sweep.
@@ -977,6 +1102,8 @@ fn run_inline(
 #[allow(clippy::too_many_arguments)]
 fn run_agents(
     config: &RunConfig,
+    mut assembler: Assembler,
+    launched: Option<crate::shm_run::LaunchedAgents>,
     agents: usize,
     transport: TransportKind,
     window: u64,
@@ -989,7 +1116,6 @@ fn run_agents(
 ) -> Result<()> {
     let scenario = &config.scenario;
     let collect = recording.is_some();
-    let mut assembler = Assembler::new(scenario, agents)?;
     let opts = DriveOptions {
         agents,
         first: 1,
@@ -1002,7 +1128,7 @@ fn run_agents(
     let ghosts_wanted = config.record.ghosts;
     let run_started = Instant::now();
     let mut last_done = run_started;
-    let mut positions = Vec::new();
+    let cells2 = 2 * scenario.size * scenario.size;
     let mut sink = |report: &StepReport, asm: Option<&Assembler>| -> Result<(), String> {
         outcome.compute_ns += report.compute_ns.iter().sum::<u64>();
         outcome.wait_ns += report.wait_ns.iter().sum::<u64>();
@@ -1025,12 +1151,12 @@ fn run_agents(
         if let (Some(rec), Some(asm)) = (recording.as_deref_mut(), asm)
             && rec.records(report.step, report.step == steps)
         {
-            asm.positions_into(&report.ds, &mut positions);
             let ghosts = ghosts_wanted.then(|| asm.ghost_positions(&report.ds));
-            rec.step(
+            rec.step_with(
                 report.step == steps,
                 report,
-                &positions,
+                cells2,
+                &mut |out| asm.write_positions(&report.ds, out),
                 ghosts,
                 &mut || Some(asm.state(report.step, &report.ds)),
             )
@@ -1060,8 +1186,7 @@ fn run_agents(
             r
         }
         _ => crate::shm_run::drive_shm(
-            config,
-            agents,
+            launched.context("shared-memory agents were not launched")?,
             opts,
             &mut assembler,
             &mut source,

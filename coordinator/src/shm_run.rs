@@ -28,41 +28,68 @@ pub fn sibling_exe(name: &str) -> Result<PathBuf> {
     )
 }
 
-/// Spawns `agents` agent processes for `config`, drives them, and shuts them down (no process is
-/// left behind, whatever happens).
-pub fn drive_shm(
+/// Agent processes launched for a run, still building their blocks: the coordinator prepares
+/// its side (assembler, recorder, first record) meanwhile. Dropping it stops and reaps them.
+pub struct LaunchedAgents {
+    link: Option<ShmCoordinator>,
+    scenario_file: PathBuf,
+}
+
+impl Drop for LaunchedAgents {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.scenario_file);
+    }
+}
+
+/// Spawns `agents` agent processes for `config` without waiting for them to be ready.
+pub fn launch_shm(
     config: &RunConfig,
     agents: usize,
+    window: u64,
+    collect: bool,
+) -> Result<LaunchedAgents> {
+    let prefix = unique_prefix("run");
+    let scenario_file =
+        std::env::temp_dir().join(format!("swarm-{}.scenario", prefix.replace('/', "-")));
+    write_scenario_file(&scenario_file, &config.scenario)
+        .with_context(|| format!("writing {}", scenario_file.display()))?;
+    match ShmCoordinator::launch(&ShmOptions {
+        agent_exe: agent_exe()?,
+        scene_path: scenario_file.clone(),
+        agents,
+        window: window.max(1) as usize,
+        collect,
+        prefix,
+        steps_override: None,
+        halo_delay: config.approx.halo_delay,
+    }) {
+        Ok(link) => Ok(LaunchedAgents {
+            link: Some(link),
+            scenario_file,
+        }),
+        Err(e) => {
+            let _ = std::fs::remove_file(&scenario_file);
+            Err(anyhow::Error::new(e).context("starting the agents"))
+        }
+    }
+}
+
+/// Waits for launched agents to be ready, drives them, and shuts them down (no process is left
+/// behind, whatever happens).
+pub fn drive_shm(
+    mut launched: LaunchedAgents,
     opts: DriveOptions,
     assembler: &mut Assembler,
     source: &mut StepSource<'_>,
     sink: &mut StepSink<'_>,
     stop: &dyn Fn() -> bool,
 ) -> Result<Result<u64, DriveError>> {
-    let prefix = unique_prefix("run");
-    let scenario_file =
-        std::env::temp_dir().join(format!("swarm-{}.scenario", prefix.replace('/', "-")));
-    write_scenario_file(&scenario_file, &config.scenario)
-        .with_context(|| format!("writing {}", scenario_file.display()))?;
-    let spawned = ShmCoordinator::spawn(&ShmOptions {
-        agent_exe: agent_exe()?,
-        scene_path: scenario_file.clone(),
-        agents,
-        window: opts.window as usize,
-        collect: opts.collect,
-        prefix,
-        steps_override: None,
-        halo_delay: config.approx.halo_delay,
-    });
-    let mut link = match spawned {
-        Ok(link) => link,
-        Err(e) => {
-            let _ = std::fs::remove_file(&scenario_file);
-            return Err(anyhow::Error::new(e).context("starting the agents"));
-        }
-    };
+    let mut link = launched
+        .link
+        .take()
+        .expect("launched agents are driven once");
+    link.wait_ready().context("starting the agents")?;
     let result = drive(&mut link, opts, Some(assembler), source, sink, stop);
     let _ = link.shutdown(Duration::from_secs(2));
-    let _ = std::fs::remove_file(&scenario_file);
     Ok(result)
 }

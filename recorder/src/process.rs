@@ -230,7 +230,13 @@ impl RecorderProcess {
             per_step: 5 + opts.virtual_per_step,
         };
         let (rec, ack, to_rec, to_coord) = services(&node, &opts.prefix, sizing, true)?;
-        let len = opts.header.configuration_len() + 4 * (opts.header.sets as usize + 64);
+        // The largest message: a configuration with its step information, or a state
+        // checkpoint (every set's padded fields), which is the larger one. Sized up front, so
+        // the publisher never reallocates its segment during a run.
+        let h = &opts.header;
+        let configuration = h.configuration_len() + 4 * (h.sets as usize + 64);
+        let state = 2 * h.sets as usize * (h.padded_cells() + 1);
+        let len = configuration.max(state);
         let publisher = rec
             .publisher_builder()
             .initial_max_slice_len(len)
@@ -377,13 +383,25 @@ impl RecorderProcess {
     }
 
     fn send(&mut self, header: RecHeader, parts: &[&[f64]]) -> Result<(), RecordError> {
+        self.send_with(header, 0, &mut |_| {}, parts)
+    }
+
+    /// Sends one message: `head` values written in place by `fill` (into the loaned sample:
+    /// no copy), then `parts`.
+    fn send_with(
+        &mut self,
+        header: RecHeader,
+        head: usize,
+        fill: &mut dyn FnMut(&mut [f64]),
+        parts: &[&[f64]],
+    ) -> Result<(), RecordError> {
         self.check_alive()?;
         // At most REC_DEPTH steps in flight: the REC_DEPTH-th last step ended must be written.
         if header.kind != kind::FINISH && self.ended.len() == REC_DEPTH as usize {
             let oldest = self.ended[0];
             self.wait_acked(oldest)?;
         }
-        let len: usize = parts.iter().map(|p| p.len()).sum::<usize>().max(1);
+        let len: usize = (head + parts.iter().map(|p| p.len()).sum::<usize>()).max(1);
         let sample = self
             .publisher
             .loan_slice_uninit(len)
@@ -391,9 +409,13 @@ impl RecorderProcess {
         let mut sample = sample;
         *sample.user_header_mut() = header;
         // Part by part into the loaned slice: plain copies the compiler turns into vector
-        // moves (an element-by-element iterator over the parts cost more than the copy).
+        // moves (an element-by-element iterator over the parts cost more than the copy). The
+        // head is zeroed first, so that `fill` gets initialised values to write over.
         let dst = sample.payload_mut();
-        let mut at = 0;
+        for d in &mut dst[..head] {
+            d.write(0.0);
+        }
+        let mut at = head;
         for part in parts {
             for (d, &v) in dst[at..at + part.len()].iter_mut().zip(*part) {
                 d.write(v);
@@ -404,7 +426,8 @@ impl RecorderProcess {
             d.write(0.0);
         }
         // SAFETY: every element of the slice was written just above.
-        let sample = unsafe { sample.assume_init() };
+        let mut sample = unsafe { sample.assume_init() };
+        fill(&mut sample.payload_mut()[..head]);
         sample
             .send()
             .map_err(|e| fail("sending to the recorder", e))?;
@@ -416,6 +439,19 @@ impl RecorderProcess {
 
     /// Step `info.step`'s configuration and information.
     pub fn configuration(&mut self, positions: &[f64], info: &StepInfo) -> Result<(), RecordError> {
+        self.configuration_with(positions.len(), info, &mut |out| {
+            out.copy_from_slice(positions)
+        })
+    }
+
+    /// [`RecorderProcess::configuration`] with the `len` positions written by `fill` straight
+    /// into the shared-memory sample (over zeros), saving the copy of a whole configuration.
+    pub fn configuration_with(
+        &mut self,
+        len: usize,
+        info: &StepInfo,
+        fill: &mut dyn FnMut(&mut [f64]),
+    ) -> Result<(), RecordError> {
         let ds: Vec<f64> = info
             .leader_displacements
             .iter()
@@ -433,7 +469,7 @@ impl RecorderProcess {
             agents: info.compute_ns.len() as u32,
             ..RecHeader::default()
         };
-        self.send(h, &[positions, &ds, &times])
+        self.send_with(h, len, fill, &[&ds, &times])
     }
 
     /// Step `step`'s fictitious cells (the engine's order).
