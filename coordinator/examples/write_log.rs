@@ -9,8 +9,10 @@
 //! write_only size=256 steps=300 compression=zstd level=3 bytes=.. payload_bytes=.. write_s=.. write_mb_s=.. bytes_per_cell_step=..
 //! ```
 //!
+//! `THREADS` is the number of zstd worker threads (default 0: compress on the writing thread).
+//!
 //! ```sh
-//! cargo run --release --example write_log -- SCENE.toml STEPS none|lz4|zstd LEVEL OUT.mcap
+//! cargo run --release --example write_log -- SCENE.toml STEPS none|lz4|zstd LEVEL OUT.mcap [THREADS]
 //! ```
 
 use std::path::PathBuf;
@@ -24,8 +26,12 @@ use swarm_recorder::{Compression, LogWriter, StepInfo, WriterOptions};
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let [scene, steps, compression, level, out] = args.as_slice() else {
-        bail!("usage: write_log SCENE.toml STEPS none|lz4|zstd LEVEL OUT.mcap");
+    let (args, threads) = match args.as_slice() {
+        [rest @ .., t] if rest.len() == 5 => (rest, t.parse::<u32>().context("THREADS")?),
+        rest => (rest, 0),
+    };
+    let [scene, steps, compression, level, out] = args else {
+        bail!("usage: write_log SCENE.toml STEPS none|lz4|zstd LEVEL OUT.mcap [THREADS]");
     };
     let steps: u64 = steps.parse().context("STEPS")?;
     let level: u32 = level.parse().context("LEVEL")?;
@@ -41,6 +47,7 @@ fn main() -> Result<()> {
     let opts = WriterOptions {
         compression: codec,
         compression_level: level,
+        compression_threads: threads,
         ..WriterOptions::default()
     };
     let out = PathBuf::from(out);
@@ -84,7 +91,7 @@ fn main() -> Result<()> {
     timed += t.elapsed();
     let cells = (config.scenario.size * config.scenario.size) as f64;
     println!(
-        "write_only size={} steps={steps} compression={compression} level={level} bytes={} payload_bytes={payload} write_s={:.6} write_mb_s={:.1} bytes_per_cell_step={:.4}",
+        "write_only size={} steps={steps} compression={compression} level={level} threads={threads} bytes={} payload_bytes={payload} write_s={:.6} write_mb_s={:.1} bytes_per_cell_step={:.4}",
         config.scenario.size,
         summary.bytes,
         timed.as_secs_f64(),

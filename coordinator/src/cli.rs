@@ -77,6 +77,11 @@ pub enum Command {
         /// lz4's write speed at a half to a sixth of its bytes.
         #[arg(long, default_value_t = 1)]
         compression_level: u32,
+        /// Zstandard worker threads of the log writer (0: compress on the writer's own
+        /// thread). The default, 2, was picked from scripts/results/recording/overhead.csv:
+        /// on 2 cores the fastest recorded run, although the agents share those cores.
+        #[arg(long, default_value_t = 2)]
+        compression_threads: u32,
         /// Who writes the log: a `swarm-recorder` process (writing overlaps computing) or the
         /// coordinator itself.
         #[arg(long, value_enum, default_value_t = crate::run::RecorderKind::Process)]

@@ -59,6 +59,8 @@ pub struct RunRequest {
     pub compression: Compression,
     /// Compression level (0 = the library's default).
     pub compression_level: u32,
+    /// Zstandard worker threads (0: on the writing thread).
+    pub compression_threads: u32,
     /// Show a progress bar on stderr (when it is a terminal).
     pub progress: bool,
     /// Who writes the log.
@@ -147,7 +149,8 @@ pub struct RunOutcome {
     pub transport: &'static str,
     /// Wall time of the stepping, from the first command to the last configuration.
     pub wall: Duration,
-    /// Start-up before the first step: spawning agents, the shared-memory handshake.
+    /// Start-up before the first step: building the engine or the assembler, spawning the
+    /// agents and the recorder, the handshakes, the first record (`C(0)`).
     pub startup: Duration,
     /// Time the coordinator waited for the recorder process to catch up.
     pub backpressure: Duration,
@@ -742,6 +745,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
     let out = req
         .record
         .then(|| req.out.clone().unwrap_or_else(|| default_out(&req.scene)));
+    let prepared = Instant::now();
     // A single-process run builds its engine (the reference path's when an approximate sweep
     // replaces it: only C(0) and the ring counts are taken from it); an agents run builds the
     // assembler of their blocks, which also gives C(0), the first record.
@@ -786,6 +790,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                 header: log_header(&config, steps),
                 compression: req.compression,
                 compression_level: req.compression_level,
+                compression_threads: req.compression_threads,
                 virtual_per_step,
             };
             Some(Recording::spawn_process(
@@ -800,6 +805,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             &WriterOptions {
                 compression: req.compression,
                 compression_level: req.compression_level,
+                compression_threads: req.compression_threads,
                 ..WriterOptions::default()
             },
             Lossy::of(&config.record),
@@ -838,7 +844,9 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         intervals_ns: Samples::default(),
         approximate: config.approximations(),
     };
-    let started = Instant::now();
+    if matches!(start, Start::Engine(_)) {
+        outcome.startup = prepared.elapsed();
+    }
     match start {
         Start::Engine(engine) => run_inline(
             if config.approx.needs_approx_engine() {
@@ -866,6 +874,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             &mut outcome,
         )?,
         Start::Agents(assembler, launched) => run_agents(
+            prepared,
             &config,
             *assembler,
             launched,
@@ -880,7 +889,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             &mut outcome,
         )?,
     };
-    outcome.wall = started.elapsed().saturating_sub(outcome.startup);
+    outcome.wall = prepared.elapsed().saturating_sub(outcome.startup);
     bar.finish_and_clear();
     if let Some(rec) = recording {
         outcome.backpressure = rec.backpressure();
@@ -1101,6 +1110,7 @@ fn run_inline(
 
 #[allow(clippy::too_many_arguments)]
 fn run_agents(
+    prepared: Instant,
     config: &RunConfig,
     mut assembler: Assembler,
     launched: Option<crate::shm_run::LaunchedAgents>,
@@ -1126,8 +1136,7 @@ fn run_agents(
     };
     let mut source = |m: u64| source.displacements(m);
     let ghosts_wanted = config.record.ghosts;
-    let run_started = Instant::now();
-    let mut last_done = run_started;
+    let mut last_done = Instant::now();
     let cells2 = 2 * scenario.size * scenario.size;
     let mut sink = |report: &StepReport, asm: Option<&Assembler>| -> Result<(), String> {
         outcome.compute_ns += report.compute_ns.iter().sum::<u64>();
@@ -1139,7 +1148,7 @@ fn run_agents(
             // Stepping started when the first command left: start-up (spawning the agents,
             // the handshake) is not part of the run's wall time.
             let began = now - Duration::from_nanos(report.latency_ns);
-            outcome.startup = began.saturating_duration_since(run_started);
+            outcome.startup = began.saturating_duration_since(prepared);
             outcome.intervals_ns.push(report.latency_ns);
         } else {
             outcome

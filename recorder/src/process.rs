@@ -188,6 +188,8 @@ pub struct RecorderOptions {
     pub compression: Compression,
     /// Compression level (0 = default).
     pub compression_level: u32,
+    /// Zstandard worker threads (0: on the recorder's own thread).
+    pub compression_threads: u32,
     /// Virtual configurations per step, at most (0 unless recorded).
     pub virtual_per_step: usize,
 }
@@ -280,6 +282,8 @@ impl RecorderProcess {
             })
             .arg("--compression-level")
             .arg(opts.compression_level.to_string())
+            .arg("--compression-threads")
+            .arg(opts.compression_threads.to_string())
             .arg("--virtual-per-step")
             .arg(opts.virtual_per_step.to_string())
             .stdin(Stdio::null())
@@ -611,6 +615,8 @@ pub struct RecorderArgs {
     pub compression: Compression,
     /// Compression level.
     pub compression_level: u32,
+    /// Zstandard worker threads.
+    pub compression_threads: u32,
     /// Virtual configurations per step, at most.
     pub virtual_per_step: usize,
 }
@@ -662,6 +668,7 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
     let options = WriterOptions {
         compression: args.compression,
         compression_level: args.compression_level,
+        compression_threads: args.compression_threads,
         ..WriterOptions::default()
     };
     let mut writer = LogWriter::create(&args.out, &header, &options)?;

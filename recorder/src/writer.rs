@@ -48,8 +48,9 @@ pub struct WriterOptions {
     pub chunk_bytes: u64,
     /// Compression level (0 = the library default).
     pub compression_level: u32,
-    /// Zstandard worker threads (0 = compress on the calling thread). Defaults to 0 because on
-    /// a small machine the agents need the cores; to be measured.
+    /// Zstandard worker threads (0 = compress on the calling thread). `swarm run` passes its
+    /// `--compression-threads` (default 2, from scripts/results/recording/overhead.csv); the
+    /// library default stays 0.
     pub compression_threads: u32,
 }
 

@@ -25,6 +25,9 @@ struct Args {
     /// Compression level (0 = the library default).
     #[arg(long, default_value_t = 0)]
     compression_level: u32,
+    /// Zstandard worker threads (0: compress on the recorder's own thread).
+    #[arg(long, default_value_t = 0)]
+    compression_threads: u32,
     /// Virtual configurations per step, at most.
     #[arg(long, default_value_t = 0)]
     virtual_per_step: usize,
@@ -52,6 +55,7 @@ fn main() -> ExitCode {
         header_file: a.header,
         compression,
         compression_level: a.compression_level,
+        compression_threads: a.compression_threads,
         virtual_per_step: a.virtual_per_step,
     };
     match run_recorder(&args) {
