@@ -29,7 +29,7 @@ pub(crate) type RunFn = unsafe fn(out: *mut f64, ins: &[*const f64], n: usize, c
 pub enum Isa {
     /// `std::arch` AVX-512F kernels.
     Avx512,
-    /// The portable kernel compiled with AVX2 enabled.
+    /// `std::arch` AVX2 kernels.
     Avx2,
     /// The portable kernel as the build targets it.
     Portable,
@@ -163,6 +163,12 @@ unsafe fn portable<const F: usize, const S: usize>(
     unsafe { portable_body::<F, S>(out, ins, n, c) }
 }
 
+/// The AVX2 kernel, for every law: every slot an unaligned load of 4 values (2 cells), four
+/// vectors per iteration, stores delayed by one block; the last vectors masked (`vmaskmovpd`
+/// neither reads nor faults on masked lanes). Each lane adds its slots in the portable order,
+/// multiplies and adds separately (no fused multiply-add), so the bits are the reference's.
+/// The portable kernel compiled for AVX2 was 7x slower for MI on AMD Zen 3 (measured with
+/// `scripts/bench-kernel`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn avx2<const F: usize, const S: usize>(
@@ -171,8 +177,93 @@ unsafe fn avx2<const F: usize, const S: usize>(
     n: usize,
     c: [f64; 2],
 ) {
-    // SAFETY: forwarded contract; `select` checked the CPU has AVX2.
-    unsafe { portable_body::<F, S>(out, ins, n, c) }
+    use std::arch::x86_64::*;
+    assert_eq!(ins.len(), F + S);
+    /// Vectors per iteration and values per vector.
+    const V: usize = 4;
+    const W: usize = 4;
+    let c1 = _mm256_set1_pd(c[0]);
+    let c2 = _mm256_set1_pd(c[1]);
+    let comb = |s1: __m256d, s2: __m256d| {
+        if S == 0 {
+            _mm256_mul_pd(s1, c1)
+        } else if F == 0 {
+            _mm256_mul_pd(s2, c2)
+        } else {
+            _mm256_add_pd(_mm256_mul_pd(s1, c1), _mm256_mul_pd(s2, c2))
+        }
+    };
+    // Lanes `0..left` set (sign bit), the rest clear.
+    let mask_of = |left: usize| {
+        let on = |l: usize| if l < left { -1i64 } else { 0 };
+        _mm256_setr_epi64x(on(0), on(1), on(2), on(3))
+    };
+    let mut i = 0;
+    let mut pending: Option<(usize, [__m256d; V])> = None;
+    // SAFETY (all loads and stores below): within the caller's `n` values of each row; the
+    // masked loads and stores touch only the lanes inside it.
+    unsafe {
+        while i + V * W <= n {
+            let mut s1 = [_mm256_setzero_pd(); V];
+            let mut s2 = [_mm256_setzero_pd(); V];
+            for &p in &ins[..F] {
+                let p = p.add(i);
+                for (v, s) in s1.iter_mut().enumerate() {
+                    *s = _mm256_add_pd(*s, _mm256_loadu_pd(p.add(W * v)));
+                }
+            }
+            for &p in &ins[F..] {
+                let p = p.add(i);
+                for (v, s) in s2.iter_mut().enumerate() {
+                    *s = _mm256_add_pd(*s, _mm256_loadu_pd(p.add(W * v)));
+                }
+            }
+            let t = [0, 1, 2, 3].map(|v| comb(s1[v], s2[v]));
+            if let Some((at, p)) = pending.replace((i, t)) {
+                for (v, x) in p.iter().enumerate() {
+                    _mm256_storeu_pd(out.add(at + W * v), *x);
+                }
+            }
+            i += V * W;
+        }
+        // The last (up to V) vectors, the final one masked: all computed before any store.
+        let mut tail = [(0usize, 0usize, _mm256_setzero_pd()); V];
+        let mut count = 0;
+        while i < n {
+            let left = (n - i).min(W);
+            let mask = mask_of(left);
+            let load = |p: *const f64| {
+                if left == W {
+                    _mm256_loadu_pd(p)
+                } else {
+                    _mm256_maskload_pd(p, mask)
+                }
+            };
+            let mut s1 = _mm256_setzero_pd();
+            let mut s2 = _mm256_setzero_pd();
+            for &p in &ins[..F] {
+                s1 = _mm256_add_pd(s1, load(p.add(i)));
+            }
+            for &p in &ins[F..] {
+                s2 = _mm256_add_pd(s2, load(p.add(i)));
+            }
+            tail[count] = (i, left, comb(s1, s2));
+            count += 1;
+            i += W;
+        }
+        if let Some((at, p)) = pending {
+            for (v, x) in p.iter().enumerate() {
+                _mm256_storeu_pd(out.add(at + W * v), *x);
+            }
+        }
+        for &(at, left, x) in &tail[..count] {
+            if left == W {
+                _mm256_storeu_pd(out.add(at), x);
+            } else {
+                _mm256_maskstore_pd(out.add(at), mask_of(left), x);
+            }
+        }
+    }
 }
 
 /// Neighbour offsets `(di, dj)` of the `F + S` slots, in summation order.
