@@ -77,8 +77,12 @@ pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool)
         Isa::Avx512 if transposed => avx512_rows::<F, S, true>,
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => avx512_rows::<F, S, false>,
+        // Each lane's sums are chains of dependent adds (the order is the law's): enough
+        // vectors in flight to cover their latency, within the 16 registers.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => avx2::<F, S>,
+        Isa::Avx2 if S == 0 => avx2::<F, S, 8>,
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => avx2::<F, S, 4>,
         _ => portable::<F, S>,
     }
 }
@@ -171,7 +175,7 @@ unsafe fn portable<const F: usize, const S: usize>(
 /// `scripts/bench-kernel`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn avx2<const F: usize, const S: usize>(
+unsafe fn avx2<const F: usize, const S: usize, const V: usize>(
     out: *mut f64,
     ins: &[*const f64],
     n: usize,
@@ -179,8 +183,7 @@ unsafe fn avx2<const F: usize, const S: usize>(
 ) {
     use std::arch::x86_64::*;
     assert_eq!(ins.len(), F + S);
-    /// Vectors per iteration and values per vector.
-    const V: usize = 4;
+    // Values per vector.
     const W: usize = 4;
     let c1 = _mm256_set1_pd(c[0]);
     let c2 = _mm256_set1_pd(c[1]);
@@ -218,7 +221,7 @@ unsafe fn avx2<const F: usize, const S: usize>(
                     *s = _mm256_add_pd(*s, _mm256_loadu_pd(p.add(W * v)));
                 }
             }
-            let t = [0, 1, 2, 3].map(|v| comb(s1[v], s2[v]));
+            let t: [__m256d; V] = std::array::from_fn(|v| comb(s1[v], s2[v]));
             if let Some((at, p)) = pending.replace((i, t)) {
                 for (v, x) in p.iter().enumerate() {
                     _mm256_storeu_pd(out.add(at + W * v), *x);
