@@ -316,10 +316,10 @@ mod tests {
                 let g = Grid::new(n, depth).unwrap();
                 let rings = Rings::new(&g, &set).unwrap();
                 let want = brute(n, &set);
-                for k in 0..n * n {
+                for (k, &w) in want.iter().enumerate() {
                     assert_eq!(
                         rings.ring_of(&g, k % n, k / n) as u32,
-                        want[k],
+                        w,
                         "n {n}, set {set:?}, cell ({}, {})",
                         k % n,
                         k / n

@@ -769,11 +769,11 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                 out.is_some(),
             )?),
         };
-        Start::Agents(Box::new(Assembler::new(scenario, agents)?), launched)
+        Start::Agents(Box::new((Assembler::new(scenario, agents)?, launched)))
     };
     let initial: &dyn Initial = match &start {
         Start::Engine(e) => e.as_ref(),
-        Start::Agents(a, _) => a.as_ref(),
+        Start::Agents(a) => &a.0,
     };
     let mut recording = match &out {
         Some(path) if req.recorder == RecorderKind::Process => {
@@ -873,21 +873,24 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             &bar,
             &mut outcome,
         )?,
-        Start::Agents(assembler, launched) => run_agents(
-            prepared,
-            &config,
-            *assembler,
-            launched,
-            agents,
-            transport,
-            req.window,
-            steps,
-            &mut source,
-            recording.as_mut(),
-            &stop,
-            &bar,
-            &mut outcome,
-        )?,
+        Start::Agents(agents_start) => {
+            let (assembler, launched) = *agents_start;
+            run_agents(
+                prepared,
+                &config,
+                assembler,
+                launched,
+                agents,
+                transport,
+                req.window,
+                steps,
+                &mut source,
+                recording.as_mut(),
+                &stop,
+                &bar,
+                &mut outcome,
+            )?
+        }
     };
     outcome.wall = prepared.elapsed().saturating_sub(outcome.startup);
     bar.finish_and_clear();
@@ -986,7 +989,7 @@ enum Start {
     Engine(Box<Engine>),
     /// The assembler, and the agent processes when they run over shared memory (launched
     /// before anything else is built, so that their start-up overlaps this process's).
-    Agents(Box<Assembler>, Option<crate::shm_run::LaunchedAgents>),
+    Agents(Box<(Assembler, Option<crate::shm_run::LaunchedAgents>)>),
 }
 
 /// The engine of a single-process run: the exact law, or an approximate sweep.
