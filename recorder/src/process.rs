@@ -441,15 +441,8 @@ impl RecorderProcess {
         Ok(())
     }
 
-    /// Step `info.step`'s configuration and information.
-    pub fn configuration(&mut self, positions: &[f64], info: &StepInfo) -> Result<(), RecordError> {
-        self.configuration_with(positions.len(), info, &mut |out| {
-            out.copy_from_slice(positions)
-        })
-    }
-
-    /// [`RecorderProcess::configuration`] with the `len` positions written by `fill` straight
-    /// into the shared-memory sample (over zeros), saving the copy of a whole configuration.
+    /// Step `info.step`'s configuration (`len` positions, written by `fill` straight into the
+    /// shared-memory sample, over zeros: no copy of the configuration) and information.
     pub fn configuration_with(
         &mut self,
         len: usize,
