@@ -261,6 +261,55 @@ fn a_killed_agent_is_reported_and_nothing_is_left_behind() {
 }
 
 #[test]
+fn every_agents_report_arrives_without_collection() {
+    // Runs that record nothing publish no blocks: every step must still complete with every
+    // agent's report, in order, at every window.
+    let _w = Watchdog::new("quiet reports", Duration::from_secs(120));
+    let s = one_set(
+        Law::FNI,
+        (0, 0),
+        Motion::uniform(0.01, [1.0, 0.0], None).unwrap(),
+    );
+    let file = ScenarioFile::new(&s);
+    let engine = Engine::new(&s).unwrap();
+    for (agents, window) in [(4, 1), (4, 2), (2, 3)] {
+        let mut link = ShmCoordinator::spawn(&options(&file, agents, window, false)).unwrap();
+        let mut reports: Vec<StepReport> = Vec::new();
+        let steps = 300;
+        let result = drive(
+            &mut link,
+            DriveOptions {
+                agents,
+                first: 1,
+                last: steps,
+                window: window as u64,
+                collect: false,
+                hang_after: Duration::from_secs(30),
+            },
+            None,
+            &mut |m| Ok(engine.prescribed(m)),
+            &mut |r: &StepReport, _| {
+                reports.push(r.clone());
+                Ok(())
+            },
+            &|| false,
+        );
+        assert_eq!(result.unwrap(), steps, "{agents} agents, window {window}");
+        assert_eq!(reports.len() as u64, steps);
+        for (m, r) in reports.iter().enumerate() {
+            assert_eq!(r.step, m as u64 + 1);
+            assert!(
+                r.compute_ns.iter().all(|&t| t > 0),
+                "step {}: a report missing among {:?} ({agents} agents, window {window})",
+                r.step,
+                r.compute_ns
+            );
+        }
+        link.shutdown(Duration::from_secs(5));
+    }
+}
+
+#[test]
 fn two_runs_at_once_do_not_interfere() {
     let _w = Watchdog::new("two runs", Duration::from_secs(120));
     let a = one_set(
