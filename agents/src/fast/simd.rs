@@ -77,12 +77,8 @@ pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool)
         Isa::Avx512 if transposed => avx512_rows::<F, S, true>,
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => avx512_rows::<F, S, false>,
-        // Each lane's sums are chains of dependent adds (the order is the law's): enough
-        // vectors in flight to cover their latency, within the 16 registers.
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 if S == 0 => avx2::<F, S, 8>,
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => avx2::<F, S, 4>,
+        Isa::Avx2 => avx2::<F, S>,
         _ => portable::<F, S>,
     }
 }
@@ -175,7 +171,7 @@ unsafe fn portable<const F: usize, const S: usize>(
 /// `scripts/bench-kernel`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn avx2<const F: usize, const S: usize, const V: usize>(
+unsafe fn avx2<const F: usize, const S: usize>(
     out: *mut f64,
     ins: &[*const f64],
     n: usize,
@@ -183,7 +179,8 @@ unsafe fn avx2<const F: usize, const S: usize, const V: usize>(
 ) {
     use std::arch::x86_64::*;
     assert_eq!(ins.len(), F + S);
-    // Values per vector.
+    // Vectors per iteration (8 measured no faster for FNI on Zen 3) and values per vector.
+    const V: usize = 4;
     const W: usize = 4;
     let c1 = _mm256_set1_pd(c[0]);
     let c2 = _mm256_set1_pd(c[1]);
