@@ -48,13 +48,15 @@ pub fn launch_shm(
     window: u64,
     collect: bool,
 ) -> Result<LaunchedAgents> {
+    // Found before the scenario file is written, so that a missing executable leaves no file.
+    let agent_exe = agent_exe()?;
     let prefix = unique_prefix("run");
     let scenario_file =
         std::env::temp_dir().join(format!("swarm-{}.scenario", prefix.replace('/', "-")));
     write_scenario_file(&scenario_file, &config.scenario)
         .with_context(|| format!("writing {}", scenario_file.display()))?;
     match ShmCoordinator::launch(&ShmOptions {
-        agent_exe: agent_exe()?,
+        agent_exe,
         scene_path: scenario_file.clone(),
         agents,
         window: window.max(1) as usize,

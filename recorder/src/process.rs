@@ -233,8 +233,8 @@ impl RecorderProcess {
         };
         let (rec, ack, to_rec, to_coord) = services(&node, &opts.prefix, sizing, true)?;
         // The largest message: a configuration with its step information, or a state
-        // checkpoint (every set's padded fields), which is the larger one. Sized up front, so
-        // the publisher never reallocates its segment during a run.
+        // checkpoint (every set's padded fields and displacement), whichever is longer; sized
+        // up front, so the publisher never reallocates its segment during a run.
         let h = &opts.header;
         let configuration = h.configuration_len() + 4 * (h.sets as usize + 64);
         let state = 2 * h.sets as usize * (h.padded_cells() + 1);
