@@ -573,10 +573,7 @@ impl Recording {
         };
         match &mut self.backend {
             Backend::Inline(w) => {
-                self.scratch.clear();
-                self.scratch.resize(len, 0.0);
-                fill(&mut self.scratch);
-                w.write_configuration(m, &self.scratch)?;
+                w.write_configuration_with(m, len, &mut fill)?;
                 w.write_step_info(&info)?;
                 if let Some(g) = ghosts {
                     w.write_ghosts(m, &g)?;

@@ -91,7 +91,12 @@ fn timestamp(log_time_ns: u64) -> Option<Timestamp> {
 pub(crate) struct CloudEncoder {
     data: Vec<u8>,
     out: Vec<u8>,
+    /// The encoded position cloud, placed so that its data starts on an 8-byte boundary.
+    words: Vec<f64>,
 }
+
+/// Protobuf key of `PointCloud.data` (field 6, length-delimited).
+const DATA_KEY: u8 = (6 << 3) | 2;
 
 impl CloudEncoder {
     /// A `PointCloud` of interleaved `x, y` positions.
@@ -101,19 +106,57 @@ impl CloudEncoder {
         frame_id: &str,
         positions: &[f64],
     ) -> Result<&[u8], String> {
-        let mut data = std::mem::take(&mut self.data);
-        data.clear();
-        data.reserve(positions.len() * 8);
-        for v in positions {
-            data.extend_from_slice(&v.to_le_bytes());
-        }
+        self.positions_with(log_time_ns, frame_id, positions.len(), &mut |out| {
+            out.copy_from_slice(positions)
+        })
+    }
+
+    /// A `PointCloud` of `len` interleaved `x, y` positions written by `fill` straight into
+    /// the encoded message: no copy of the positions is made.
+    ///
+    /// The message is the cloud without its data (which protobuf leaves out when empty), then
+    /// the data field appended by hand, placed so that the values are aligned `f64`s.
+    pub(crate) fn positions_with(
+        &mut self,
+        log_time_ns: u64,
+        frame_id: &str,
+        len: usize,
+        fill: &mut dyn FnMut(&mut [f64]),
+    ) -> Result<&[u8], String> {
         self.encode(
             log_time_ns,
             frame_id,
             POSITION_STRIDE,
             position_fields(),
-            data,
-        )
+            Vec::new(),
+        )?;
+        let head = &mut self.out;
+        head.push(DATA_KEY);
+        let mut n = (len * 8) as u64;
+        while n >= 0x80 {
+            head.push((n as u8) | 0x80);
+            n >>= 7;
+        }
+        head.push(n as u8);
+        let pad = (8 - head.len() % 8) % 8;
+        let first = (pad + head.len()) / 8;
+        self.words.resize(first + len, 0.0);
+        fill(&mut self.words[first..]);
+        if cfg!(target_endian = "big") {
+            for v in &mut self.words[first..] {
+                *v = f64::from_bits(v.to_bits().to_le());
+            }
+        }
+        // SAFETY: any initialised `f64`s are valid bytes; the view borrows `self.words` for
+        // as long as the returned slice lives and covers exactly its allocation's values.
+        let bytes: &mut [u8] = unsafe {
+            std::slice::from_raw_parts_mut(
+                self.words.as_mut_ptr().cast::<u8>(),
+                self.words.len() * 8,
+            )
+        };
+        bytes[pad..pad + head.len()].copy_from_slice(head);
+        Ok(&bytes[pad..])
     }
 
     /// A `PointCloud` of ghosts `(i, j, x, y)`.
@@ -356,6 +399,45 @@ mod tests {
         let ghosts = enc.ghosts(0, &[(-1, -1, -1.0, -1.0)]).unwrap().to_vec();
         assert!(decode_positions(&ghosts, &mut back).is_err());
         assert_eq!(decode_ghosts(&ghosts).unwrap(), vec![(-1, -1, -1.0, -1.0)]);
+    }
+
+    #[test]
+    fn positions_written_in_place_encode_as_protobuf_does() {
+        // Lengths whose data length takes 1, 2 and 3 varint bytes, and prefixes of every
+        // residue modulo 8 (the frame id's length moves the data's offset).
+        for len in [2, 16, 30, 1000, 40_000] {
+            for frame in ["swarm", "set0/ring1", "set12/ring345", "x"] {
+                let positions: Vec<f64> = (0..len).map(|k| k as f64 * 0.25 - 3.0).collect();
+                let reference = PointCloud {
+                    timestamp: timestamp(17_000_000_042),
+                    frame_id: frame.to_owned(),
+                    pose: None,
+                    point_stride: POSITION_STRIDE,
+                    fields: position_fields(),
+                    data: foxglove::bytes::Bytes::from(
+                        positions
+                            .iter()
+                            .flat_map(|v| v.to_le_bytes())
+                            .collect::<Vec<u8>>(),
+                    ),
+                };
+                let mut expected = Vec::new();
+                reference.encode(&mut expected).unwrap();
+                let mut enc = CloudEncoder::default();
+                let got = enc
+                    .positions_with(17_000_000_042, frame, len, &mut |out| {
+                        out.copy_from_slice(&positions)
+                    })
+                    .unwrap()
+                    .to_vec();
+                assert_eq!(got, expected, "len {len}, frame {frame}");
+                // The encoder is reused: a second, shorter message is not polluted.
+                let got = enc.positions(17_000_000_042, frame, &positions[..2]).unwrap();
+                let mut back = Vec::new();
+                decode_positions(got, &mut back).unwrap();
+                assert_eq!(back, positions[..2]);
+            }
+        }
     }
 
     #[test]

@@ -306,13 +306,26 @@ impl LogWriter {
     /// Writes `C(step)`: `positions` interleaved `x, y` for the true cells, row-major by `j`
     /// (cell `(i, j)` at index `2 * (j * size + i)`), `2 * size * size` values, lattice units.
     pub fn write_configuration(&mut self, step: u64, positions: &[f64]) -> Result<(), RecordError> {
+        self.write_configuration_with(step, positions.len(), &mut |out| {
+            out.copy_from_slice(positions)
+        })
+    }
+
+    /// [`LogWriter::write_configuration`] with the `len` positions written by `fill` straight
+    /// into the encoded message (no copy of them is made here).
+    pub fn write_configuration_with(
+        &mut self,
+        step: u64,
+        len: usize,
+        fill: &mut dyn FnMut(&mut [f64]),
+    ) -> Result<(), RecordError> {
         const WHAT: &str = "configuration";
         self.check_step(WHAT, step)?;
-        self.check_len(WHAT, step, positions.len(), self.header.configuration_len())?;
+        self.check_len(WHAT, step, len, self.header.configuration_len())?;
         let t = self.log_time(step)?;
         let data = self
             .clouds
-            .positions(t, codec::FRAME_ID, positions)
+            .positions_with(t, codec::FRAME_ID, len, fill)
             .map_err(|reason| invalid(&self.path, WHAT, step, reason))?;
         put(
             &self.path,
