@@ -8,7 +8,7 @@
 //! | `<prefix>/done`           | pub-sub `Done`    | every agent → coordinator    |
 //! | `<prefix>/halo/in/<k>`    | pub-sub `[f64]` + `SliceHeader` | agent `k` → `k - 1` (its inner rings) |
 //! | `<prefix>/halo/out/<k>`   | pub-sub `[f64]` + `SliceHeader` | agent `k` → `k + 1` (its outer rings) |
-//! | `<prefix>/block/<k>`      | pub-sub `[f64]` + `SliceHeader` | agent `k` → coordinator, recorder (only when collecting) |
+//! | `<prefix>/block/<k>`      | pub-sub `[f64]` + `SliceHeader` | agent `k` → the coordinator, or an outside reader such as the recorder ([`BlockReader`]); only when collecting |
 //! | `<prefix>/wake/<k>`       | event          | anyone who sent agent `k` something → agent `k` |
 //! | `<prefix>/wake/coord`     | event          | agents → coordinator            |
 //!
@@ -831,6 +831,11 @@ pub struct ShmOptions {
     pub window: usize,
     /// Whether agents publish their blocks (then every block must be received).
     pub collect: bool,
+    /// Who reads the blocks when collecting: `None`, this coordinator
+    /// ([`CoordinatorLink::recv_block`]); `Some(lag)`, an outside process's [`BlockReader`],
+    /// which may fall up to `lag` steps behind the coordinator's completed steps (the block
+    /// buffers hold that many more, so agents never wait on it in a run that keeps to it).
+    pub outside_reader_lag: Option<usize>,
     /// The run's service-name prefix, unique per run ([`unique_prefix`]).
     pub prefix: String,
     /// Not used by the transport (agents run until told to stop); carried for the caller.
@@ -927,10 +932,13 @@ impl ShmCoordinator {
         }
         let mut blocks = Vec::new();
         if opts.collect {
+            let depth = s.depth() + opts.outside_reader_lag.unwrap_or(0);
             for k in 0..kk {
                 let name = block_name(p, k);
-                let svc = slice_service(&node, &name, s, 2, s.depth(), true)?;
-                blocks.push(slice_subscriber(&svc, s.depth(), &name)?);
+                let svc = slice_service(&node, &name, s, 2, depth, true)?;
+                if opts.outside_reader_lag.is_none() {
+                    blocks.push(slice_subscriber(&svc, s.depth(), &name)?);
+                }
                 slices.push(svc);
             }
         }
@@ -1201,7 +1209,7 @@ impl CoordinatorLink for ShmCoordinator {
         if self.blocks.is_empty() {
             return Err(LinkError::transport(
                 "receiving a block",
-                "this run was spawned without collect: agents publish no blocks",
+                "this run was spawned without collect, or with an outside reader of the blocks",
             ));
         }
         let what = format!("the block of agent {agent}");
@@ -1226,6 +1234,114 @@ impl CoordinatorLink for ShmCoordinator {
                 None => false,
             })
             .collect()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Outside reader of the blocks
+// ---------------------------------------------------------------------------------------------
+
+/// Where a [`BlockReader`] attaches: the run's prefix and sizing, as in its [`ShmOptions`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlockReaderOptions {
+    /// The run's service-name prefix.
+    pub prefix: String,
+    /// Agents in the run.
+    pub agents: usize,
+    /// The coordinator's window ([`ShmOptions::window`]).
+    pub window: usize,
+    /// The halo delay ([`ShmOptions::halo_delay`]).
+    pub halo_delay: u32,
+    /// [`ShmOptions::outside_reader_lag`] of the run.
+    pub lag: usize,
+}
+
+/// An outside process's subscriptions to every agent's block service: how the recorder
+/// assembles configurations itself, with no copy through the coordinator.
+///
+/// Opened after the coordinator's [`ShmCoordinator::launch`] (with
+/// [`ShmOptions::outside_reader_lag`]) and before its [`ShmCoordinator::wait_ready`]: the
+/// agents' start-up handshake waits for these subscribers, so no block is sent before they
+/// are attached. The reader takes step `m`'s blocks once the coordinator has seen every agent
+/// complete `m` (an agent publishes its block before it reports), so they are already there;
+/// it must take every step's blocks, in order.
+pub struct BlockReader {
+    subs: Vec<SliceSub>,
+    _services: Vec<SliceService>,
+    _node: Node<Svc>,
+}
+
+impl Debug for BlockReader {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("BlockReader")
+            .field("agents", &self.subs.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl BlockReader {
+    /// Opens every agent's block service and subscribes to it.
+    pub fn open(opts: &BlockReaderOptions) -> Result<BlockReader, LinkError> {
+        set_log_level(LogLevel::Error);
+        let s = Sizing {
+            agents: opts.agents,
+            window: opts.window,
+            halo_delay: opts.halo_delay as usize,
+        };
+        let node = NodeBuilder::new()
+            .name(&NodeName::new("swarm-block-reader").map_err(|e| err("node name", e))?)
+            .create::<Svc>()
+            .map_err(|e| err("creating the block reader's iceoryx2 node", e))?;
+        let depth = s.depth() + opts.lag;
+        let mut subs = Vec::new();
+        let mut services = Vec::new();
+        for k in 0..opts.agents {
+            let name = block_name(&opts.prefix, k);
+            let svc = slice_service(&node, &name, s, 2, depth, false)?;
+            subs.push(slice_subscriber(&svc, depth, &name)?);
+            services.push(svc);
+        }
+        Ok(BlockReader {
+            subs,
+            _services: services,
+            _node: node,
+        })
+    }
+
+    /// Agents whose blocks are read.
+    pub fn agents(&self) -> usize {
+        self.subs.len()
+    }
+
+    /// Hands agent `agent`'s block of `step` to `f`, waiting at most `timeout` for it (it is
+    /// normally there already; see the type's documentation). A block of another step is an
+    /// error naming both steps.
+    pub fn take(
+        &self,
+        agent: usize,
+        step: u64,
+        timeout: Duration,
+        f: &mut dyn FnMut(&[f64]),
+    ) -> Result<(), LinkError> {
+        let what = format!("the block of agent {agent}");
+        let sub = self.subs.get(agent).ok_or_else(|| {
+            LinkError::transport(
+                "reading blocks",
+                format!("no agent {agent} in a run of {}", self.subs.len()),
+            )
+        })?;
+        let started = Instant::now();
+        while !take_slice(sub, step, f, &what)? {
+            if started.elapsed() > timeout {
+                return Err(LinkError::PeerLost {
+                    peer: format!("agent {agent}"),
+                    what: format!("its block of step {step}"),
+                    waited: started.elapsed(),
+                });
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        Ok(())
     }
 }
 

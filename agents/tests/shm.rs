@@ -42,6 +42,7 @@ fn options(file: &ScenarioFile, agents: usize, window: usize, collect: bool) -> 
         agents,
         window,
         collect,
+        outside_reader_lag: None,
         prefix: unique_prefix("test"),
         steps_override: None,
         halo_delay: 0,
@@ -505,6 +506,7 @@ fn orphan_test_coordinator() {
         agents: 2,
         window: 2,
         collect: false,
+        outside_reader_lag: None,
         prefix: unique_prefix("orphan"),
         steps_override: None,
         halo_delay: 0,
@@ -569,4 +571,101 @@ fn agents_exit_when_the_coordinator_is_killed() {
         "agents exited {:?} after their coordinator was killed",
         killed.elapsed()
     );
+}
+
+/// An outside reader (the recorder's way of reading blocks) assembles the same configurations
+/// as the engine, bit for bit, while the coordinator collects nothing; it may lag the
+/// coordinator by up to `lag` completed steps without any agent waiting on it.
+#[test]
+fn an_outside_block_reader_assembles_what_the_engine_computes() {
+    use swarm_agents::shm::{BlockReader, BlockReaderOptions};
+    let _w = Watchdog::new("outside reader", Duration::from_secs(120));
+    let s = Scenario {
+        size: 36,
+        law: Law::MI,
+        leaders: vec![
+            LeaderSpec {
+                cells: vec![(0, 0)],
+                motion: Motion::uniform(0.05, [1.0, 0.5], None).unwrap(),
+            },
+            LeaderSpec {
+                cells: vec![(20, 30), (21, 30)],
+                motion: Motion::uniform(0.02, [-1.0, 0.0], None).unwrap(),
+            },
+        ],
+    };
+    let steps = 25;
+    let want = engine_run(&s, steps);
+    for (agents, window, lag) in [(1, 1, 0), (2, 2, 4), (3, 3, 2)] {
+        let file = ScenarioFile::new(&s);
+        let mut opts = options(&file, agents, window, true);
+        opts.outside_reader_lag = Some(lag);
+        let mut link = ShmCoordinator::launch(&opts).unwrap();
+        let reader = BlockReader::open(&BlockReaderOptions {
+            prefix: opts.prefix.clone(),
+            agents,
+            window,
+            halo_delay: 0,
+            lag,
+        })
+        .unwrap();
+        link.wait_ready().unwrap();
+        let mut asm = Assembler::new(&s, agents).unwrap();
+        let engine = Engine::new(&s).unwrap();
+        // Completed steps wait here until the reader is `lag` steps behind, as a recorder
+        // that falls behind would leave them.
+        let mut behind: std::collections::VecDeque<StepReport> = Default::default();
+        let mut got = Vec::new();
+        let read = |report: &StepReport, asm: &mut Assembler| {
+            for a in 0..agents {
+                reader
+                    .take(a, report.step, Duration::from_secs(5), &mut |b| {
+                        asm.apply_block(a, b)
+                    })
+                    .unwrap_or_else(|e| panic!("{agents} agents: {e}"));
+            }
+            let mut conf = Vec::new();
+            asm.positions_into(&report.ds, &mut conf);
+            conf
+        };
+        let done = drive(
+            &mut link,
+            DriveOptions {
+                agents,
+                first: 1,
+                last: steps,
+                window: window as u64,
+                collect: false,
+                hang_after: Duration::from_secs(30),
+            },
+            None,
+            &mut |m| Ok(engine.prescribed(m)),
+            &mut |report, collected| {
+                assert!(collected.is_none(), "the coordinator collects nothing");
+                behind.push_back(report.clone());
+                if behind.len() > lag {
+                    let r = behind.pop_front().unwrap();
+                    got.push(read(&r, &mut asm));
+                }
+                Ok(())
+            },
+            &|| false,
+        )
+        .unwrap();
+        assert_eq!(done, steps);
+        while let Some(r) = behind.pop_front() {
+            got.push(read(&r, &mut asm));
+        }
+        if let Some(diff) = first_difference(&s, agents, &want, &got) {
+            panic!("outside reader: {diff}");
+        }
+        // Every block was taken: nothing more is waiting.
+        let extra = reader.take(0, steps + 1, Duration::from_millis(50), &mut |_| {});
+        assert!(
+            extra.is_err(),
+            "{agents} agents: a block beyond the last step"
+        );
+        let statuses = link.shutdown(Duration::from_secs(10));
+        assert!(statuses.iter().all(|(_, st)| st.success()), "{statuses:?}");
+    }
 }

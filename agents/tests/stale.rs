@@ -443,6 +443,7 @@ fn shm_options(scene: PathBuf, agents: usize, window: usize, delay: u32) -> ShmO
         agents,
         window,
         collect: true,
+        outside_reader_lag: None,
         prefix: unique_prefix("stale"),
         steps_override: None,
         halo_delay: delay,

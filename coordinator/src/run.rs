@@ -11,6 +11,7 @@ use swarm_agents::band::Assembler;
 use swarm_agents::threads::ThreadsCoordinator;
 use swarm_agents::transport::{DriveError, DriveOptions, StepReport, drive};
 use swarm_agents::{Engine, Grid, Rings, Scenario, SweepPath};
+use swarm_recorder::process::{REC_DEPTH, quantise};
 use swarm_recorder::{Compression, LogHeader, LogWriter, StepInfo, WriterOptions};
 
 /// Fewest cells an agent should own: below this a step costs less than the halo exchange.
@@ -341,16 +342,9 @@ impl Lossy {
             Some(q) => {
                 scratch.clear();
                 scratch.extend_from_slice(values);
-                Lossy::quantise(q, scratch);
+                quantise(q, scratch);
                 scratch
             }
-        }
-    }
-
-    /// Rounds `values` in place to multiples of `q`.
-    fn quantise(q: f64, values: &mut [f64]) {
-        for v in values {
-            *v = (*v / q).round() * q;
         }
     }
 }
@@ -554,7 +548,7 @@ impl Recording {
         let mut fill = |out: &mut [f64]| {
             fill(out);
             if let Some(q) = quantum {
-                Lossy::quantise(q, out);
+                quantise(q, out);
             }
         };
         let ghosts = match (ghosts, self.lossy.quantum) {
@@ -600,6 +594,36 @@ impl Recording {
                 p.end_step(m)?;
             }
         }
+        self.write_time += t.elapsed();
+        Ok(())
+    }
+
+    /// Whether configurations reach the log without this process: a recorder process that
+    /// reads the agents' blocks itself ([`Recording::step_from_blocks`]).
+    pub fn reads_blocks(&self) -> bool {
+        matches!(&self.backend, Backend::Process(p) if p.reads_blocks())
+    }
+
+    /// Records one completed step of an agents run whose recorder reads their blocks itself:
+    /// only the step's information is sent; the recorder assembles the configuration, its
+    /// ghosts and (on the checkpoint cadence of [`Recording::step`]) the state.
+    pub fn step_from_blocks(&mut self, last: bool, report: &StepReport) -> Result<()> {
+        let m = report.step;
+        if !self.lossy.records(m, last) {
+            return Ok(());
+        }
+        let t = Instant::now();
+        let Backend::Process(p) = &mut self.backend else {
+            bail!("step {m}: this log is written here, not by a recorder that reads blocks");
+        };
+        let info = StepInfo {
+            step: m,
+            leader_displacements: report.ds.clone(),
+            compute_ns: report.compute_ns.clone(),
+            wait_ns: report.wait_ns.clone(),
+        };
+        p.blocks(&info, last || m.is_multiple_of(CHECKPOINT_EVERY))?;
+        p.end_step(m)?;
         self.write_time += t.elapsed();
         Ok(())
     }
@@ -742,6 +766,12 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
     let out = req
         .record
         .then(|| req.out.clone().unwrap_or_else(|| default_out(&req.scene)));
+    // A recorder process of an agents run reads their blocks itself when it records every
+    // step (the agents publish every step's block).
+    let recorder_reads_blocks = out.is_some()
+        && req.recorder == RecorderKind::Process
+        && transport == TransportKind::Shm
+        && config.record.every == 1;
     let prepared = Instant::now();
     // A single-process run builds its engine (the reference path's when an approximate sweep
     // replaces it: only C(0) and the ring counts are taken from it); an agents run builds the
@@ -764,6 +794,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                 agents,
                 req.window,
                 out.is_some(),
+                recorder_reads_blocks.then_some(REC_DEPTH as usize),
             )?),
         };
         Start::Agents(Box::new((Assembler::new(scenario, agents)?, launched)))
@@ -789,6 +820,17 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                 compression_level: req.compression_level,
                 compression_threads: req.compression_threads,
                 virtual_per_step,
+                blocks: match &start {
+                    Start::Agents(a) if recorder_reads_blocks => {
+                        let launched = a.1.as_ref().context("agents were not launched")?;
+                        Some(swarm_recorder::process::BlockSource {
+                            reader: launched.block_reader().clone(),
+                            scenario_file: launched.scenario_file().to_owned(),
+                            quantum: config.record.quantum,
+                        })
+                    }
+                    _ => None,
+                },
             };
             Some(Recording::spawn_process(
                 &opts,
@@ -1125,7 +1167,8 @@ fn run_agents(
     outcome: &mut RunOutcome,
 ) -> Result<()> {
     let scenario = &config.scenario;
-    let collect = recording.is_some();
+    // A recorder that reads the agents' blocks needs nothing collected here.
+    let collect = recording.as_ref().is_some_and(|r| !r.reads_blocks());
     let opts = DriveOptions {
         agents,
         first: 1,
@@ -1157,6 +1200,13 @@ fn run_agents(
         }
         last_done = now;
         bar.set_position(report.step);
+        if let Some(rec) = recording.as_deref_mut()
+            && asm.is_none()
+            && rec.reads_blocks()
+        {
+            rec.step_from_blocks(report.step == steps, report)
+                .map_err(|e| format!("{e:#}"))?;
+        }
         if let (Some(rec), Some(asm)) = (recording.as_deref_mut(), asm)
             && rec.records(report.step, report.step == steps)
         {

@@ -5,7 +5,9 @@ use anyhow::{Context, Result};
 use std::path::PathBuf;
 use std::time::Duration;
 use swarm_agents::band::Assembler;
-use swarm_agents::shm::{ShmCoordinator, ShmOptions, unique_prefix, write_scenario_file};
+use swarm_agents::shm::{
+    BlockReaderOptions, ShmCoordinator, ShmOptions, unique_prefix, write_scenario_file,
+};
 use swarm_agents::transport::{DriveError, DriveOptions, StepSink, StepSource, drive};
 
 /// The `swarm-agent` executable: next to this one (or one level up, for test binaries).
@@ -33,6 +35,19 @@ pub fn sibling_exe(name: &str) -> Result<PathBuf> {
 pub struct LaunchedAgents {
     link: Option<ShmCoordinator>,
     scenario_file: PathBuf,
+    reader: BlockReaderOptions,
+}
+
+impl LaunchedAgents {
+    /// Where an outside reader of the blocks attaches (see [`launch_shm`]'s `outside_reader`).
+    pub fn block_reader(&self) -> &BlockReaderOptions {
+        &self.reader
+    }
+
+    /// The scenario file the agents were started with (removed when this is dropped).
+    pub fn scenario_file(&self) -> &std::path::Path {
+        &self.scenario_file
+    }
 }
 
 impl Drop for LaunchedAgents {
@@ -41,12 +56,15 @@ impl Drop for LaunchedAgents {
     }
 }
 
-/// Spawns `agents` agent processes for `config` without waiting for them to be ready.
+/// Spawns `agents` agent processes for `config` without waiting for them to be ready. With
+/// `collect` they publish their blocks: for this process, or, with `outside_reader =
+/// Some(lag)`, for another one (the recorder) that may lag this one by `lag` steps.
 pub fn launch_shm(
     config: &RunConfig,
     agents: usize,
     window: u64,
     collect: bool,
+    outside_reader: Option<usize>,
 ) -> Result<LaunchedAgents> {
     // Found before the scenario file is written, so that a missing executable leaves no file.
     let agent_exe = agent_exe()?;
@@ -55,12 +73,20 @@ pub fn launch_shm(
         std::env::temp_dir().join(format!("swarm-{}.scenario", prefix.replace('/', "-")));
     write_scenario_file(&scenario_file, &config.scenario)
         .with_context(|| format!("writing {}", scenario_file.display()))?;
+    let reader = BlockReaderOptions {
+        prefix: prefix.clone(),
+        agents,
+        window: window.max(1) as usize,
+        halo_delay: config.approx.halo_delay,
+        lag: outside_reader.unwrap_or(0),
+    };
     match ShmCoordinator::launch(&ShmOptions {
         agent_exe,
         scene_path: scenario_file.clone(),
         agents,
         window: window.max(1) as usize,
         collect,
+        outside_reader_lag: outside_reader,
         prefix,
         steps_override: None,
         halo_delay: config.approx.halo_delay,
@@ -68,6 +94,7 @@ pub fn launch_shm(
         Ok(link) => Ok(LaunchedAgents {
             link: Some(link),
             scenario_file,
+            reader,
         }),
         Err(e) => {
             let _ = std::fs::remove_file(&scenario_file);

@@ -432,7 +432,9 @@ mod tests {
                     .to_vec();
                 assert_eq!(got, expected, "len {len}, frame {frame}");
                 // The encoder is reused: a second, shorter message is not polluted.
-                let got = enc.positions(17_000_000_042, frame, &positions[..2]).unwrap();
+                let got = enc
+                    .positions(17_000_000_042, frame, &positions[..2])
+                    .unwrap();
                 let mut back = Vec::new();
                 decode_positions(got, &mut back).unwrap();
                 assert_eq!(back, positions[..2]);

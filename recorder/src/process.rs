@@ -20,6 +20,17 @@
 //! state checkpoint, then `END` (the recorder ends the step, which may close a chunk, and
 //! acknowledges it). `FINISH` makes the recorder write the summary and exit.
 //!
+//! **Blocks read directly.** In a run of agent processes ([`RecorderOptions::blocks`]) the
+//! recorder subscribes to every agent's block service itself
+//! ([`swarm_agents::shm::BlockReader`], zero-copy reads) and keeps its own
+//! [`swarm_agents::band::Assembler`]. Then a step is one `BLOCKS` message with the step
+//! information only: the recorder takes the agents' blocks of that step, assembles the
+//! configuration straight into the encoded message, derives ghosts and the checkpoint (when
+//! the header's flag asks) from its assembler, and the coordinator never touches a
+//! configuration. The agents' block buffers hold [`REC_DEPTH`] steps more than the
+//! coordinator's window, so a recorder that falls behind holds back the coordinator (the
+//! back-pressure above), never an agent mid-step.
+//!
 //! **Failures.** The coordinator knows its child: a recorder that dies is noticed at the next
 //! wait (`Child::try_wait`), and the run stops with the log as the recorder left it (every
 //! complete chunk readable). The recorder watches its parent: a coordinator that dies leaves
@@ -35,6 +46,8 @@ use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use swarm_agents::band::Assembler;
+use swarm_agents::shm::{BlockReader, BlockReaderOptions, read_scenario_file};
 use swarm_agents::{EngineState, Grid};
 
 /// Steps that may be in flight between the coordinator and the recorder.
@@ -58,6 +71,16 @@ pub mod kind {
     pub const END: u32 = 4;
     /// Write the summary and exit.
     pub const FINISH: u32 = 5;
+    /// The configuration assembled from the agents' blocks of the step: each set's
+    /// `(dx, dy)`, then per agent compute and wait times (ns as f64), as `CONFIG` without the
+    /// positions; [`super::flags::STATE`] asks for a checkpoint too.
+    pub const BLOCKS: u32 = 6;
+}
+
+/// Bits of [`RecHeader::flags`].
+pub mod flags {
+    /// `BLOCKS`: also write a state checkpoint of the step.
+    pub const STATE: u32 = 1;
 }
 
 /// Header of a message to the recorder.
@@ -75,6 +98,10 @@ pub struct RecHeader {
     pub ring: u32,
     /// Agents whose times follow (configurations).
     pub agents: u32,
+    /// [`flags`] bits.
+    pub flags: u32,
+    /// Zero.
+    pub reserved: u32,
 }
 
 /// The recorder's acknowledgement: every message up to `step`'s end is written.
@@ -192,6 +219,28 @@ pub struct RecorderOptions {
     pub compression_threads: u32,
     /// Virtual configurations per step, at most (0 unless recorded).
     pub virtual_per_step: usize,
+    /// The agents' blocks to read configurations from (a run of agent processes); `None`:
+    /// the coordinator sends each configuration.
+    pub blocks: Option<BlockSource>,
+}
+
+/// Where a recorder reads the agents' blocks from, and how it assembles them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlockSource {
+    /// The agents' services; `lag` must be [`REC_DEPTH`].
+    pub reader: BlockReaderOptions,
+    /// The scenario file the agents were started with (it gives the partition).
+    pub scenario_file: PathBuf,
+    /// Recorded positions and ghosts are rounded to multiples of this (lossy recording; the
+    /// checkpoints stay exact), as the coordinator does with what it sends.
+    pub quantum: Option<f64>,
+}
+
+/// Rounds `values` in place to multiples of `q` (lossy recording).
+pub fn quantise(q: f64, values: &mut [f64]) {
+    for v in values {
+        *v = (*v / q).round() * q;
+    }
 }
 
 /// The coordinator's end of a recorder process.
@@ -209,6 +258,7 @@ pub struct RecorderProcess {
     died: Option<String>,
     out: PathBuf,
     header_file: PathBuf,
+    reads_blocks: bool,
     /// Time spent waiting for the recorder to catch up.
     pub backpressure: Duration,
 }
@@ -292,6 +342,23 @@ impl RecorderProcess {
             // Its own process group: a terminal's Ctrl-C reaches the coordinator, which finishes
             // the log through the recorder instead of killing it.
             .process_group(0);
+        if let Some(b) = &opts.blocks {
+            let r = &b.reader;
+            cmd.arg("--blocks-prefix")
+                .arg(&r.prefix)
+                .arg("--blocks-scenario")
+                .arg(&b.scenario_file)
+                .arg("--blocks-agents")
+                .arg(r.agents.to_string())
+                .arg("--blocks-window")
+                .arg(r.window.to_string())
+                .arg("--blocks-halo-delay")
+                .arg(r.halo_delay.to_string());
+            if let Some(q) = b.quantum {
+                // `{:?}`: the shortest form that reads back as the same f64.
+                cmd.arg("--quantum").arg(format!("{q:?}"));
+            }
+        }
         let child = cmd
             .spawn()
             .map_err(|e| fail(format!("starting {}", opts.exe.display()), e))?;
@@ -307,6 +374,7 @@ impl RecorderProcess {
             died: None,
             out: opts.out.clone(),
             header_file,
+            reads_blocks: opts.blocks.is_some(),
             backpressure: Duration::ZERO,
         };
         let started = Instant::now();
@@ -469,6 +537,42 @@ impl RecorderProcess {
         self.send_with(h, len, fill, &[&ds, &times])
     }
 
+    /// Whether this recorder reads the agents' blocks itself ([`RecorderProcess::blocks`]).
+    pub fn reads_blocks(&self) -> bool {
+        self.reads_blocks
+    }
+
+    /// Step `info.step`'s configuration, which the recorder assembles from the agents'
+    /// blocks of that step (every agent must have completed it), with its information; and,
+    /// if `checkpoint`, a state checkpoint from the same blocks.
+    pub fn blocks(&mut self, info: &StepInfo, checkpoint: bool) -> Result<(), RecordError> {
+        if !self.reads_blocks {
+            return Err(fail(
+                "the recorder",
+                "started without a block source: send configurations instead",
+            ));
+        }
+        let ds: Vec<f64> = info
+            .leader_displacements
+            .iter()
+            .flat_map(|d| [d[0], d[1]])
+            .collect();
+        let times: Vec<f64> = info
+            .compute_ns
+            .iter()
+            .chain(&info.wait_ns)
+            .map(|&t| t as f64)
+            .collect();
+        let h = RecHeader {
+            step: info.step,
+            kind: kind::BLOCKS,
+            agents: info.compute_ns.len() as u32,
+            flags: if checkpoint { flags::STATE } else { 0 },
+            ..RecHeader::default()
+        };
+        self.send(h, &[&ds, &times])
+    }
+
     /// Step `step`'s fictitious cells (the engine's order).
     pub fn ghosts(
         &mut self,
@@ -522,7 +626,7 @@ impl RecorderProcess {
                 kind: kind::VIRTUAL,
                 set,
                 ring,
-                agents: 0,
+                ..RecHeader::default()
             },
             &[positions],
         )
@@ -612,7 +716,20 @@ pub struct RecorderArgs {
     pub compression_threads: u32,
     /// Virtual configurations per step, at most.
     pub virtual_per_step: usize,
+    /// The agents' blocks, when configurations are assembled here.
+    pub blocks: Option<BlockSource>,
 }
+
+/// The recorder's own view of the agents' blocks.
+struct Blocks {
+    reader: BlockReader,
+    assembler: Assembler,
+    quantum: Option<f64>,
+}
+
+/// How long the recorder waits for a block the coordinator says is complete (it is normally
+/// there at once: an agent publishes its block before it reports the step).
+const BLOCK_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// The recorder process's loop: receive, write, acknowledge, until `FINISH`.
 pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
@@ -631,6 +748,24 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         )
     })?;
     let parent = std::os::unix::process::parent_id();
+    // The block subscriptions first: the coordinator's handshake with this process ends
+    // only after they exist, and the agents' own handshake waits for them.
+    let mut blocks = match &args.blocks {
+        Some(b) => {
+            let scenario = read_scenario_file(&b.scenario_file)
+                .map_err(|e| fail("reading the agents' scenario", e))?;
+            let assembler = Assembler::new(&scenario, b.reader.agents)
+                .map_err(|e| fail("partitioning the agents' scenario", e))?;
+            let reader = BlockReader::open(&b.reader)
+                .map_err(|e| fail("subscribing to the agents' blocks", e))?;
+            Some(Blocks {
+                reader,
+                assembler,
+                quantum: b.quantum,
+            })
+        }
+        None => None,
+    };
     let node = NodeBuilder::new()
         .create::<Svc>()
         .map_err(|e| fail("creating the recorder node", e))?;
@@ -719,6 +854,57 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                     compute_ns: times[..k].iter().map(|&t| t as u64).collect(),
                     wait_ns: times[k..].iter().map(|&t| t as u64).collect(),
                 })?;
+            }
+            kind::BLOCKS => {
+                let Some(b) = blocks.as_mut() else {
+                    return Err(fail(
+                        "the recorder",
+                        format!(
+                            "step {}: told to read the agents' blocks, but started without --blocks-prefix",
+                            h.step
+                        ),
+                    ));
+                };
+                let k = h.agents as usize;
+                let ds: Vec<[f64; 2]> = p[..2 * sets]
+                    .chunks_exact(2)
+                    .map(|c| [c[0], c[1]])
+                    .collect();
+                let times = &p[2 * sets..2 * sets + 2 * k];
+                for a in 0..b.reader.agents() {
+                    let asm = &mut b.assembler;
+                    b.reader
+                        .take(a, h.step, BLOCK_TIMEOUT, &mut |block| {
+                            asm.apply_block(a, block)
+                        })
+                        .map_err(|e| fail(format!("step {}", h.step), e))?;
+                }
+                let (asm, quantum) = (&b.assembler, b.quantum);
+                writer.write_configuration_with(h.step, conf_len, &mut |out| {
+                    asm.write_positions(&ds, out);
+                    if let Some(q) = quantum {
+                        quantise(q, out);
+                    }
+                })?;
+                writer.write_step_info(&StepInfo {
+                    step: h.step,
+                    leader_displacements: ds.clone(),
+                    compute_ns: times[..k].iter().map(|&t| t as u64).collect(),
+                    wait_ns: times[k..].iter().map(|&t| t as u64).collect(),
+                })?;
+                if header.record_ghosts {
+                    let mut g = asm.ghost_positions(&ds);
+                    if let Some(q) = quantum {
+                        for c in &mut g {
+                            c.2 = (c.2 / q).round() * q;
+                            c.3 = (c.3 / q).round() * q;
+                        }
+                    }
+                    writer.write_ghosts(h.step, &g)?;
+                }
+                if h.flags & flags::STATE != 0 {
+                    writer.write_state(&asm.state(h.step, &ds))?;
+                }
             }
             kind::GHOSTS => {
                 let g: Vec<(i64, i64, f64, f64)> = ghost_cells

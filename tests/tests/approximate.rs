@@ -242,6 +242,20 @@ fn quantised_logs_round_to_a_power_of_two_within_half_of_it() {
         moved > 0,
         "quantisation changed nothing: the test would not see it"
     );
+    // Agent processes: the recorder reads their blocks and quantises itself; the same log.
+    run(
+        &dir,
+        &scene,
+        "q-shm.mcap",
+        &["--agents", "2", "--transport", "shm"],
+    );
+    for m in ["0", "7", "last"] {
+        assert_eq!(
+            exported(&dir, "q-shm.mcap", m),
+            exported(&dir, "q.mcap", m),
+            "step {m} over shm"
+        );
+    }
 }
 
 #[test]

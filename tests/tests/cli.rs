@@ -150,6 +150,46 @@ fn agents_over_threads_and_shared_memory_write_the_same_log_as_the_engine() {
             text(&out.stdout)
         );
         assert_log_matches_engine(&dir, log.to_str().unwrap(), SCENE, 30);
+        // Ghosts and checkpoints too: an shm run's recorder assembles them from the agents'
+        // blocks itself, the threads run's coordinator from its own collection; both must be
+        // the engine's, bit for bit (Debug prints every f64 so that it reads back exactly).
+        let reader = swarm_recorder::LogReader::open(&log).unwrap();
+        let config = parse_str(SCENE, &scene, &Limits { max_bytes: 1 << 30 }).unwrap();
+        let mut engine = Engine::new(&config.scenario).unwrap();
+        let mut states = 0;
+        reader
+            .for_each_message(
+                &[swarm_recorder::TOPIC_STATE],
+                0..=30,
+                |m| -> Result<_, swarm_recorder::RecordError> {
+                    if let swarm_recorder::LogMessage::State(s) = m {
+                        let mut e = Engine::new(&config.scenario).unwrap();
+                        for _ in 0..s.step {
+                            e.advance();
+                        }
+                        assert_eq!(
+                            format!("{:?}", e.state()),
+                            format!("{s:?}"),
+                            "{transport} x {agents}: checkpoint of step {}",
+                            s.step
+                        );
+                        states += 1;
+                    }
+                    Ok(std::ops::ControlFlow::Continue(()))
+                },
+            )
+            .unwrap();
+        assert!(states >= 2, "{transport} x {agents}: {states} checkpoints");
+        for m in 0..=30 {
+            if m > 0 {
+                engine.advance();
+            }
+            assert_eq!(
+                format!("{:?}", reader.ghosts(m).unwrap()),
+                format!("{:?}", engine.ghost_positions()),
+                "{transport} x {agents}: ghosts of step {m}"
+            );
+        }
     }
 }
 

@@ -3,8 +3,9 @@
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use swarm_agents::shm::BlockReaderOptions;
 use swarm_recorder::Compression;
-use swarm_recorder::process::{RecorderArgs, run_recorder};
+use swarm_recorder::process::{BlockSource, REC_DEPTH, RecorderArgs, run_recorder};
 
 /// Writes a run's log from the messages its coordinator sends over shared memory.
 #[derive(Debug, Parser)]
@@ -31,6 +32,26 @@ struct Args {
     /// Virtual configurations per step, at most.
     #[arg(long, default_value_t = 0)]
     virtual_per_step: usize,
+    /// Read configurations from the agents' blocks under this service prefix (their run's),
+    /// instead of from the coordinator's messages.
+    #[arg(long, requires_all = ["blocks_scenario", "blocks_agents"])]
+    blocks_prefix: Option<String>,
+    /// The scenario file the agents were started with.
+    #[arg(long)]
+    blocks_scenario: Option<PathBuf>,
+    /// Agents in that run.
+    #[arg(long)]
+    blocks_agents: Option<usize>,
+    /// The coordinator's window in that run.
+    #[arg(long, default_value_t = 1)]
+    blocks_window: usize,
+    /// The halo delay of that run.
+    #[arg(long, default_value_t = 0)]
+    blocks_halo_delay: u32,
+    /// Round recorded positions and ghosts to multiples of this (blocks only; the coordinator
+    /// quantises what it sends itself).
+    #[arg(long)]
+    quantum: Option<f64>,
 }
 
 fn main() -> ExitCode {
@@ -57,6 +78,20 @@ fn main() -> ExitCode {
         compression_level: a.compression_level,
         compression_threads: a.compression_threads,
         virtual_per_step: a.virtual_per_step,
+        blocks: match (a.blocks_prefix, a.blocks_scenario, a.blocks_agents) {
+            (Some(prefix), Some(scenario_file), Some(agents)) => Some(BlockSource {
+                reader: BlockReaderOptions {
+                    prefix,
+                    agents,
+                    window: a.blocks_window,
+                    halo_delay: a.blocks_halo_delay,
+                    lag: REC_DEPTH as usize,
+                },
+                scenario_file,
+                quantum: a.quantum,
+            }),
+            _ => None,
+        },
     };
     match run_recorder(&args) {
         Ok(_) => ExitCode::SUCCESS,
