@@ -20,6 +20,9 @@ struct Options {
     reps: usize,
     /// Seconds each timed run aims for.
     target: f64,
+    /// Steps each timed run takes instead (a deterministic amount of work, for instruction
+    /// counts under callgrind).
+    steps: Option<u64>,
     /// Steps run before timing.
     warmup: u64,
     /// Largest size at which the reference path is timed (it is slow).
@@ -36,6 +39,7 @@ fn parse() -> Result<Options, String> {
         leaders: vec!["corner".into()],
         reps: 5,
         target: 0.25,
+        steps: None,
         warmup: 20,
         reference_max: 4096,
         block: None,
@@ -59,6 +63,7 @@ fn parse() -> Result<Options, String> {
             "--leaders" => o.leaders = list(value()?),
             "--reps" => o.reps = num(value()?)?.max(1),
             "--target" => o.target = value()?.parse().map_err(|e| format!("{flag}: {e}"))?,
+            "--steps" => o.steps = Some(num(value()?)? as u64),
             "--warmup" => o.warmup = num(value()?)? as u64,
             "--reference-max" => o.reference_max = num(value()?)?,
             "--block" => o.block = Some(num(value()?)?),
@@ -189,7 +194,7 @@ fn run(o: &Options) -> Result<Vec<Row>, String> {
                     let (w, _) = time(&mut engine, probe);
                     let per_step = (w / probe as f64).max(1e-9);
                     let block = engine.block_steps() as u64;
-                    let steps = ((o.target / per_step) as u64).max(1);
+                    let steps = o.steps.unwrap_or(((o.target / per_step) as u64).max(1));
                     let steps = if path == SweepPath::Reference {
                         steps
                     } else {

@@ -3,13 +3,15 @@
 //! Storage interleaves `x, y`, so a run of `len` cells is `2 * len` consecutive `f64`s and every
 //! lane does the same thing: `s1 = 0 + q0 + q1 + ...` over the first-neighbour slots in order,
 //! `s2` likewise over the second-neighbour slots, then [`crate::Coefficients::combine`]'s formula.
-//! Vectorising across cells never reorders a lane's sums, and there are no fused multiply-adds,
-//! so every variant gives the reference path's bits.
+//! Vectorising across cells never reorders a lane's sums, and no product is fused into a sum
+//! (the AVX2 kernel's multiply-adds only add, `s * 1 + q`, see `avx2_fma`), so every variant
+//! gives the reference path's bits.
 //!
-//! Variants: AVX-512 through `std::arch`, chosen at run time when the CPU has it (all loads
+//! Variants, chosen at run time: AVX-512 through `std::arch` when the CPU has it (all loads
 //! for first neighbours; aligned row vectors and shifts for laws with second neighbours, see
-//! `avx512_rows`), and a portable version the compiler vectorises for whatever the build
-//! targets (also compiled with AVX2 enabled, used when the CPU has AVX2 but not AVX-512).
+//! `avx512_rows`), else AVX2 through `std::arch` (shared loads, adds split between the add and
+//! multiply-add units, see `avx2_fma`), else a portable version the compiler vectorises for
+//! whatever the build targets.
 
 /// Computes `n` outputs at `out` from input rows `ins` (`F` first-neighbour slots, then `S`
 /// second-neighbour ones) with coefficients `c = [c1, c2]`.
@@ -78,7 +80,15 @@ pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool)
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => avx512_rows::<F, S, false>,
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => avx2::<F, S>,
+        Isa::Avx2 if std::arch::is_x86_feature_detected!("fma") => match transposed {
+            false => avx2_fma::<F, S, false>,
+            true => avx2_fma::<F, S, true>,
+        },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => match transposed {
+            false => avx2_add::<F, S, false>,
+            true => avx2_add::<F, S, true>,
+        },
         _ => portable::<F, S>,
     }
 }
@@ -163,15 +173,49 @@ unsafe fn portable<const F: usize, const S: usize>(
     unsafe { portable_body::<F, S>(out, ins, n, c) }
 }
 
-/// The AVX2 kernel, for every law: every slot an unaligned load of 4 values (2 cells), four
-/// vectors per iteration, stores delayed by one block; the last vectors masked (`vmaskmovpd`
-/// neither reads nor faults on masked lanes). Each lane adds its slots in the portable order,
-/// multiplies and adds separately (no fused multiply-add), so the bits are the reference's.
+/// The AVX2 kernel, for every law, in the upright (`T` false) or transposed storage: four
+/// vectors of 4 values (2 cells) per iteration, stores delayed by one block, the last vectors
+/// masked (`vmaskmovpd` neither reads nor faults on masked lanes).
+///
+/// Each row's pointer is recovered from its slots (as in `avx512_rows`), so a slot's load is a
+/// constant offset from its row: the loads that two slots or two vectors share (slot `dx = 1`
+/// of one vector is `dx = -1` of the next) are one load, a third fewer for first neighbours.
+/// Half the vectors add through the multiply-add units, `s * 1 + q` (one rounding of an exact
+/// product, so the bits of `s + q`; the `1` is hidden from the compiler, which would otherwise
+/// fold it back into an add): Zen 3 has two add pipes and two multiply-add pipes, and the adds
+/// were the bottleneck once loads were shared. Each lane adds its slots in the portable order
+/// and multiplies and adds separately for the combination, so the bits are the reference's.
 /// The portable kernel compiled for AVX2 was 7x slower for MI on AMD Zen 3 (measured with
 /// `scripts/bench-kernel`).
 #[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn avx2_fma<const F: usize, const S: usize, const T: bool>(
+    out: *mut f64,
+    ins: &[*const f64],
+    n: usize,
+    c: [f64; 2],
+) {
+    // SAFETY: forwarded contract; the CPU has AVX2 and FMA (`select`).
+    unsafe { avx2_body::<F, S, T, true>(out, ins, n, c) }
+}
+
+/// [`avx2_fma`] with every add an add, for CPUs with AVX2 but not FMA.
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn avx2<const F: usize, const S: usize>(
+unsafe fn avx2_add<const F: usize, const S: usize, const T: bool>(
+    out: *mut f64,
+    ins: &[*const f64],
+    n: usize,
+    c: [f64; 2],
+) {
+    // SAFETY: forwarded contract; the CPU has AVX2 (`select`).
+    unsafe { avx2_body::<F, S, T, false>(out, ins, n, c) }
+}
+
+/// The body of the AVX2 kernels, inlined into each so that it is compiled with its features.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn avx2_body<const F: usize, const S: usize, const T: bool, const FMA: bool>(
     out: *mut f64,
     ins: &[*const f64],
     n: usize,
@@ -179,52 +223,104 @@ unsafe fn avx2<const F: usize, const S: usize>(
 ) {
     use std::arch::x86_64::*;
     assert_eq!(ins.len(), F + S);
-    // Vectors per iteration (8 measured no faster for FNI on Zen 3) and values per vector.
+    // Vectors per iteration and values per vector.
     const V: usize = 4;
     const W: usize = 4;
-    let c1 = _mm256_set1_pd(c[0]);
-    let c2 = _mm256_set1_pd(c[1]);
-    let comb = |s1: __m256d, s2: __m256d| {
-        if S == 0 {
-            _mm256_mul_pd(s1, c1)
-        } else if F == 0 {
-            _mm256_mul_pd(s2, c2)
-        } else {
-            _mm256_add_pd(_mm256_mul_pd(s1, c1), _mm256_mul_pd(s2, c2))
-        }
-    };
-    // Lanes `0..left` set (sign bit), the rest clear.
-    let mask_of = |left: usize| {
-        let on = |l: usize| if l < left { -1i64 } else { 0 };
-        _mm256_setr_epi64x(on(0), on(1), on(2), on(3))
-    };
-    let mut i = 0;
-    let mut pending: Option<(usize, [__m256d; V])> = None;
-    // SAFETY (all loads and stores below): within the caller's `n` values of each row; the
-    // masked loads and stores touch only the lanes inside it.
+    let slots = slot_offsets::<F, S>();
+    let g: isize = if S == 0 { 1 } else { 2 };
+    // Each row's pointer at the run's own column (di = 0), from any slot of that row.
+    // In the transposed storage a slot's `dj` runs along the row and `di` across.
+    let along = |(di, dj): (isize, isize)| if T { (dj, di) } else { (di, dj) };
+    let mut rows = [std::ptr::null::<f64>(); 5];
+    for (k, &slot) in slots.iter().enumerate() {
+        let (dx, dy) = along(slot);
+        rows[(dy + g) as usize] = ins[k].wrapping_offset(-2 * dx);
+    }
+    // Upright, each sum's slots go row by row (as `FIRST_OFFSETS` and `SECOND_OFFSETS` do), so
+    // both sums can take a row at a time; then only one row's loads are live, few enough for
+    // the registers with two vectors per iteration. Transposed, with second neighbours, the
+    // sums go across rows and sharing loads would keep too many live: every slot loads.
+    let by_rows = S > 0 && !T;
+    let shared = S == 0 || by_rows;
+    let vs = if by_rows { 2 } else { V };
+    // SAFETY: every intrinsic needs only the features of the calling kernel. Loads and
+    // stores: within the caller's `n` values of each row (a slot's load at
+    // `rows[r] + 2 dx + i` is its own input at `i`); the masked loads and stores touch only
+    // the lanes inside it.
     unsafe {
-        while i + V * W <= n {
+        let c1 = _mm256_set1_pd(c[0]);
+        let c2 = _mm256_set1_pd(c[1]);
+        let one = _mm256_set1_pd(std::hint::black_box(1.0));
+        let comb = |s1: __m256d, s2: __m256d| {
+            if S == 0 {
+                _mm256_mul_pd(s1, c1)
+            } else if F == 0 {
+                _mm256_mul_pd(s2, c2)
+            } else {
+                _mm256_add_pd(_mm256_mul_pd(s1, c1), _mm256_mul_pd(s2, c2))
+            }
+        };
+        // `s + q` on an add pipe (even vectors) or a multiply-add pipe (odd ones).
+        let acc = |v: usize, s: __m256d, q: __m256d| {
+            if FMA && v % 2 == 1 {
+                _mm256_fmadd_pd(s, one, q)
+            } else {
+                _mm256_add_pd(s, q)
+            }
+        };
+        // Lanes `0..left` set (sign bit), the rest clear.
+        let mask_of = |left: usize| {
+            let on = |l: usize| if l < left { -1i64 } else { 0 };
+            _mm256_setr_epi64x(on(0), on(1), on(2), on(3))
+        };
+        let mut i = 0;
+        let mut pending: Option<(usize, [__m256d; V])> = None;
+        // The main loop.
+        while i + vs * W <= n {
             let mut s1 = [_mm256_setzero_pd(); V];
             let mut s2 = [_mm256_setzero_pd(); V];
-            for &p in &ins[..F] {
-                let p = p.add(i);
-                for (v, s) in s1.iter_mut().enumerate() {
-                    *s = _mm256_add_pd(*s, _mm256_loadu_pd(p.add(W * v)));
-                }
+            // One slot, its index a literal so that its offsets are constants and equal
+            // addresses are recognisably equal (a loop over the slots is not unrolled); with
+            // a row, only if the slot is in that row.
+            macro_rules! slot {
+                ($row:expr; $($k:literal)*) => {$(
+                    if $k < F + S {
+                        let (dx, dy) = along(slots[$k]);
+                        if $row.is_none_or(|r: isize| r == dy) {
+                            let at = if shared {
+                                rows[(dy + g) as usize].wrapping_offset(2 * dx).add(i)
+                            } else {
+                                ins[$k].add(i)
+                            };
+                            let s = if $k < F { &mut s1 } else { &mut s2 };
+                            for v in 0..vs {
+                                s[v] = acc(v, s[v], _mm256_loadu_pd(at.add(W * v)));
+                            }
+                        }
+                    }
+                )*};
             }
-            for &p in &ins[F..] {
-                let p = p.add(i);
-                for (v, s) in s2.iter_mut().enumerate() {
-                    *s = _mm256_add_pd(*s, _mm256_loadu_pd(p.add(W * v)));
-                }
+            macro_rules! slots {
+                ($row:expr) => {
+                    slot!($row; 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23)
+                };
+            }
+            if by_rows {
+                slots!(Some(-2));
+                slots!(Some(-1));
+                slots!(Some(0));
+                slots!(Some(1));
+                slots!(Some(2));
+            } else {
+                slots!(None::<isize>);
             }
             let t: [__m256d; V] = std::array::from_fn(|v| comb(s1[v], s2[v]));
             if let Some((at, p)) = pending.replace((i, t)) {
-                for (v, x) in p.iter().enumerate() {
+                for (v, x) in p.iter().enumerate().take(vs) {
                     _mm256_storeu_pd(out.add(at + W * v), *x);
                 }
             }
-            i += V * W;
+            i += vs * W;
         }
         // The last (up to V) vectors, the final one masked: all computed before any store.
         let mut tail = [(0usize, 0usize, _mm256_setzero_pd()); V];
@@ -252,7 +348,7 @@ unsafe fn avx2<const F: usize, const S: usize>(
             i += W;
         }
         if let Some((at, p)) = pending {
-            for (v, x) in p.iter().enumerate() {
+            for (v, x) in p.iter().enumerate().take(vs) {
                 _mm256_storeu_pd(out.add(at + W * v), *x);
             }
         }
@@ -514,15 +610,28 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
+        let mut variants: Vec<(String, bool, RunFn)> = Vec::new();
         for (isa, transposed) in [
             (Isa::Avx512, false),
             (Isa::Avx512, true),
             (Isa::Avx2, false),
+            (Isa::Avx2, true),
         ] {
-            if !isa.available() {
-                continue;
+            if isa.available() {
+                variants.push((
+                    format!("{isa:?}"),
+                    transposed,
+                    select::<F, S>(isa, transposed),
+                ));
             }
-            let run = select::<F, S>(isa, transposed);
+        }
+        // The add-only AVX2 kernel, which `select` picks only on CPUs without FMA.
+        #[cfg(target_arch = "x86_64")]
+        if Isa::Avx2.available() {
+            variants.push(("Avx2 add-only".into(), false, avx2_add::<F, S, false>));
+            variants.push(("Avx2 add-only".into(), true, avx2_add::<F, S, true>));
+        }
+        for (isa, transposed, run) in variants {
             for n in 1..40usize {
                 for start in 0..8isize {
                     for in_place in [false, true] {
@@ -563,7 +672,7 @@ mod tests {
                         };
                         assert!(
                             same(&a, &b) && same(&sep_a, &sep_b),
-                            "{isa:?} transposed {transposed} F={F} S={S} n={n} start={start} in_place={in_place}"
+                            "{isa} transposed {transposed} F={F} S={S} n={n} start={start} in_place={in_place}"
                         );
                     }
                 }
