@@ -470,6 +470,56 @@ impl Assembler {
         );
     }
 
+    /// Writes the positions of agent `agent`'s block `msg` straight into a configuration
+    /// `out` (`2 * size * size` values), without storing the block: with one leader set,
+    /// every agent's block so written, then [`Assembler::write_leader_positions`], is
+    /// [`Assembler::write_positions`] bit for bit (the same `u + X` per cell), in one pass
+    /// over the cells instead of two. Nothing is stored: [`Assembler::state`] and the ghosts
+    /// still need [`Assembler::apply_block`].
+    pub fn write_block_positions(&self, agent: usize, msg: &[f64], out: &mut [f64]) {
+        assert_eq!(
+            self.histories.len(),
+            1,
+            "positions straight from blocks need a single leader set"
+        );
+        let n = self.grid.size();
+        assert_eq!(out.len(), 2 * n * n, "a configuration of {n} x {n} cells");
+        let (rings, bounds) = &self.histories[0];
+        let c = rings.count(bounds[agent], bounds[agent + 1]);
+        assert_eq!(
+            msg.len(),
+            2 * c,
+            "block of the wrong length from agent {agent}"
+        );
+        let (xs, ys) = msg.split_at(c);
+        for s in &self.stretches[0][agent] {
+            let (src, len, step) = (s.src as usize, s.len as usize, s.step as usize);
+            let (di, dj) = (step % n, step / n);
+            let (mut i, mut j) = (s.dst as usize % n, s.dst as usize / n);
+            for (&x, &y) in xs[src..src + len].iter().zip(&ys[src..src + len]) {
+                let k = j * n + i;
+                out[2 * k] = x + i as f64;
+                out[2 * k + 1] = y + j as f64;
+                i += di;
+                j += dj;
+                if i >= n {
+                    i -= n;
+                    j += 1;
+                }
+            }
+        }
+    }
+
+    /// Writes the leader cells of a configuration with the sets at `ds` (the last thing
+    /// [`Assembler::write_positions`] does).
+    pub fn write_leader_positions(&self, ds: &[[f64; 2]], out: &mut [f64]) {
+        let n = self.grid.size();
+        for &(k, set) in &self.leader_cells {
+            out[2 * k] = (k % n) as f64 + ds[set][0];
+            out[2 * k + 1] = (k / n) as f64 + ds[set][1];
+        }
+    }
+
     /// The configuration with the sets at `ds`, as [`crate::Engine::positions_into`] gives it.
     pub fn positions_into(&self, ds: &[[f64; 2]], out: &mut Vec<f64>) {
         let n = self.grid.size();
@@ -517,10 +567,7 @@ impl Assembler {
                 p[1] += y0;
             }
         }
-        for &(k, set) in &self.leader_cells {
-            out[2 * k] = (k % n) as f64 + ds[set][0];
-            out[2 * k + 1] = (k / n) as f64 + ds[set][1];
-        }
+        self.write_leader_positions(ds, out);
     }
 
     /// The engine state these blocks make at `step` with the sets at `ds`: what

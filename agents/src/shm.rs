@@ -1313,6 +1313,48 @@ impl BlockReader {
         self.subs.len()
     }
 
+    /// Takes every agent's block of `step` (waiting at most `timeout` for each, as
+    /// [`BlockReader::take`]) and hands them to `f` together, in agent order, still in shared
+    /// memory; they are released when `f` returns.
+    pub fn take_all<T>(
+        &self,
+        step: u64,
+        timeout: Duration,
+        f: impl FnOnce(&[&[f64]]) -> T,
+    ) -> Result<T, LinkError> {
+        let mut samples = Vec::with_capacity(self.subs.len());
+        for (agent, sub) in self.subs.iter().enumerate() {
+            let started = Instant::now();
+            let sample = loop {
+                if let Some(sample) = sub
+                    .receive()
+                    .map_err(|e| err(format!("receiving the block of agent {agent}"), e))?
+                {
+                    break sample;
+                }
+                if started.elapsed() > timeout {
+                    return Err(LinkError::PeerLost {
+                        peer: format!("agent {agent}"),
+                        what: format!("its block of step {step}"),
+                        waited: started.elapsed(),
+                    });
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            };
+            let got = sample.user_header().step;
+            if got != step {
+                return Err(LinkError::OutOfOrder {
+                    what: format!("the block of agent {agent}"),
+                    expected: step,
+                    got,
+                });
+            }
+            samples.push(sample);
+        }
+        let blocks: Vec<&[f64]> = samples.iter().map(|s| s.payload()).collect();
+        Ok(f(&blocks))
+    }
+
     /// Hands agent `agent`'s block of `step` to `f`, waiting at most `timeout` for it (it is
     /// normally there already; see the type's documentation). A block of another step is an
     /// error naming both steps.

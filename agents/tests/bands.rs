@@ -39,6 +39,7 @@ fn banded_run_with_states(
     let mut ghosts = Vec::new();
     for m in 1..=steps {
         let ds = reference.prescribed(m);
+        let mut blocks = Vec::new();
         for k in 0..agents {
             let (before, rest) = cores.split_at_mut(k);
             let core = &mut rest[0];
@@ -57,9 +58,26 @@ fn banded_run_with_states(
             let mut block = vec![0.0; core.block_len()];
             core.pack_block(&mut block);
             asm.apply_block(k, &block);
+            blocks.push(block);
         }
         let mut conf = Vec::new();
         asm.positions_into(&ds, &mut conf);
+        if s.leaders.len() == 1 {
+            // Positions written straight from the blocks (the recorder's path) are the same.
+            let mut direct = vec![f64::NAN; conf.len()];
+            for (k, b) in blocks.iter().enumerate() {
+                asm.write_block_positions(k, b, &mut direct);
+            }
+            asm.write_leader_positions(&ds, &mut direct);
+            let same = direct
+                .iter()
+                .zip(&conf)
+                .position(|(a, b)| a.to_bits() != b.to_bits());
+            assert_eq!(
+                same, None,
+                "step {m}, {agents} agents: value {same:?} differs"
+            );
+        }
         out.push(conf);
         states.push(asm.state(m, &ds));
         ghosts.push(asm.ghost_positions(&ds));

@@ -871,21 +871,35 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                     .map(|c| [c[0], c[1]])
                     .collect();
                 let times = &p[2 * sets..2 * sets + 2 * k];
-                for a in 0..b.reader.agents() {
-                    let asm = &mut b.assembler;
-                    b.reader
-                        .take(a, h.step, BLOCK_TIMEOUT, &mut |block| {
-                            asm.apply_block(a, block)
+                let checkpoint = h.flags & flags::STATE != 0;
+                // One set and no ghosts: positions straight from the blocks into the message
+                // (one pass); the blocks are stored only when the checkpoint needs them.
+                let direct = b.assembler.sets() == 1 && !header.record_ghosts;
+                let (asm, quantum) = (&mut b.assembler, b.quantum);
+                b.reader
+                    .take_all(h.step, BLOCK_TIMEOUT, |blocks| {
+                        if !direct || checkpoint {
+                            for (a, block) in blocks.iter().enumerate() {
+                                asm.apply_block(a, block);
+                            }
+                        }
+                        let asm = &*asm;
+                        writer.write_configuration_with(h.step, conf_len, &mut |out| {
+                            if direct {
+                                for (a, block) in blocks.iter().enumerate() {
+                                    asm.write_block_positions(a, block, out);
+                                }
+                                asm.write_leader_positions(&ds, out);
+                            } else {
+                                asm.write_positions(&ds, out);
+                            }
+                            if let Some(q) = quantum {
+                                quantise(q, out);
+                            }
                         })
-                        .map_err(|e| fail(format!("step {}", h.step), e))?;
-                }
-                let (asm, quantum) = (&b.assembler, b.quantum);
-                writer.write_configuration_with(h.step, conf_len, &mut |out| {
-                    asm.write_positions(&ds, out);
-                    if let Some(q) = quantum {
-                        quantise(q, out);
-                    }
-                })?;
+                    })
+                    .map_err(|e| fail(format!("step {}", h.step), e))??;
+                let asm = &b.assembler;
                 writer.write_step_info(&StepInfo {
                     step: h.step,
                     leader_displacements: ds.clone(),
@@ -902,7 +916,7 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                     }
                     writer.write_ghosts(h.step, &g)?;
                 }
-                if h.flags & flags::STATE != 0 {
+                if checkpoint {
                     writer.write_state(&asm.state(h.step, &ds))?;
                 }
             }

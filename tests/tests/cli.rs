@@ -193,6 +193,46 @@ fn agents_over_threads_and_shared_memory_write_the_same_log_as_the_engine() {
     }
 }
 
+/// One leader set and no ghosts: the recorder writes positions straight from the agents' blocks
+/// (storing them only for checkpoints); the log is still the engine's, and resumable.
+#[test]
+fn a_single_set_shm_log_written_straight_from_the_blocks_is_the_engines() {
+    let one_set = r#"
+name = "One leader"
+size = 20
+law = "sni"
+steps = 34
+
+[[leaders]]
+cells = [[19, 0], [18, 1]]
+motion = { kind = "uniform", speed = 0.05, direction = [1.0, -1.0] }
+"#;
+    for agents in ["2", "4"] {
+        let dir = Scratch::new("one-set");
+        let scene = dir.write("scene.toml", one_set);
+        let log = dir.path("shm.mcap");
+        let out = swarm(&[
+            "run",
+            scene.to_str().unwrap(),
+            "-o",
+            log.to_str().unwrap(),
+            "--agents",
+            agents,
+            "--transport",
+            "shm",
+        ]);
+        assert!(out.status.success(), "{agents}: {}", text(&out.stderr));
+        assert_log_matches_engine(&dir, log.to_str().unwrap(), one_set, 34);
+        let verify = swarm(&["verify", log.to_str().unwrap()]);
+        assert!(
+            verify.status.success() && text(&verify.stdout).contains("verified 35 steps"),
+            "{agents}: {}{}",
+            text(&verify.stdout),
+            text(&verify.stderr)
+        );
+    }
+}
+
 #[test]
 fn verify_accepts_a_faithful_log_and_names_the_first_difference_in_a_tampered_one() {
     let dir = Scratch::new("verify");
