@@ -494,17 +494,38 @@ impl Assembler {
         let (xs, ys) = msg.split_at(c);
         for s in &self.stretches[0][agent] {
             let (src, len, step) = (s.src as usize, s.len as usize, s.step as usize);
-            let (di, dj) = (step % n, step / n);
-            let (mut i, mut j) = (s.dst as usize % n, s.dst as usize / n);
-            for (&x, &y) in xs[src..src + len].iter().zip(&ys[src..src + len]) {
-                let k = j * n + i;
-                out[2 * k] = x + i as f64;
-                out[2 * k + 1] = y + j as f64;
-                i += di;
-                j += dj;
-                if i >= n {
-                    i -= n;
-                    j += 1;
+            let (xs, ys) = (&xs[src..src + len], &ys[src..src + len]);
+            let (i0, j0) = (s.dst as usize % n, s.dst as usize / n);
+            if step == 1 && i0 + len <= n {
+                // A row segment: contiguous (x, y) pairs (a run of consecutive indices may
+                // also wrap onto the next row when a tile spans whole rows: not here).
+                let row = &mut out[2 * s.dst as usize..2 * (s.dst as usize + len)];
+                let y0 = j0 as f64;
+                for (t, ((p, &x), &y)) in row.chunks_exact_mut(2).zip(xs).zip(ys).enumerate() {
+                    p[0] = x + (i0 + t) as f64;
+                    p[1] = y + y0;
+                }
+            } else if step == n {
+                // A column segment: one pair per row.
+                let x0 = i0 as f64;
+                let column = out[2 * s.dst as usize..].chunks_mut(2 * n);
+                for (t, ((p, &x), &y)) in column.zip(xs).zip(ys).enumerate() {
+                    p[0] = x + x0;
+                    p[1] = y + (j0 + t) as f64;
+                }
+            } else {
+                let (di, dj) = (step % n, step / n);
+                let (mut i, mut j) = (i0, j0);
+                for (&x, &y) in xs.iter().zip(ys) {
+                    let k = j * n + i;
+                    out[2 * k] = x + i as f64;
+                    out[2 * k + 1] = y + j as f64;
+                    i += di;
+                    j += dj;
+                    if i >= n {
+                        i -= n;
+                        j += 1;
+                    }
                 }
             }
         }
