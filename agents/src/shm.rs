@@ -30,9 +30,14 @@
 //! ready reports. Both sides give up after [`HANDSHAKE_TIMEOUT`] with an error saying what is
 //! missing.
 //!
-//! **Waiting.** Nobody spins: a receiver tries its subscriber, and when it is empty it blocks on
-//! its wake event for at most [`WAIT_SLICE`], then tries again (wake-ups may be spurious or
-//! meant for another message). A sender sends, then notifies, so no wake-up is ever lost.
+//! **Waiting.** Nobody busy-spins: a receiver tries its subscriber, and when it is empty it
+//! first yields its core and retries for a short while ([`spin_budget`], 50 us by default),
+//! then blocks on its wake event for at most [`WAIT_SLICE`] and tries again (wake-ups may be
+//! spurious or meant for another message). Yielding hands the core to whichever process has
+//! work (on 2 cores, the peer it waits for), so nothing starves; it saves the wake-up, which
+//! costs more than a fine-grained step at N = 64 (`scripts/bench-agents`: step interval p50 124
+//! -> 36 us with 4 agents, N = 1024 throughput unchanged with 2 agents). A sender sends, then
+//! notifies, so no wake-up is ever lost.
 //!
 //! **Failures.** The coordinator knows its children: [`CoordinatorLink::dead_agents`] is
 //! `Child::try_wait`. An agent checks once a second while it waits that its parent (the
@@ -76,6 +81,21 @@ pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
 pub const WAIT_SLICE: Duration = Duration::from_millis(100);
 /// How often a waiting agent checks that the coordinator is alive.
 const LIVENESS_EVERY: Duration = Duration::from_secs(1);
+
+/// How long a waiting agent or coordinator yields and retries before it blocks on its wake
+/// event: 50 us (measured best of 0, 10, 20, 30, 50 and 100 us on 2 cores), or
+/// `SWARM_SPIN_US` microseconds from the environment (0: block at once), read once per process.
+pub fn spin_budget() -> Duration {
+    static SPIN: std::sync::OnceLock<Duration> = std::sync::OnceLock::new();
+    *SPIN.get_or_init(|| {
+        Duration::from_micros(
+            std::env::var("SWARM_SPIN_US")
+                .ok()
+                .and_then(|v| v.trim().parse().ok())
+                .unwrap_or(50),
+        )
+    })
+}
 
 type Svc = ipc::Service;
 type SlicePub = Publisher<Svc, [f64], SliceHeader>;
@@ -648,6 +668,13 @@ impl ShmAgentLink {
             return Ok(v);
         }
         let started = Instant::now();
+        let spin = spin_budget();
+        while started.elapsed() < spin {
+            std::thread::yield_now();
+            if let Some(v) = attempt(self)? {
+                return Ok(v);
+            }
+        }
         let mut next_check = started + LIVENESS_EVERY;
         loop {
             let now = Instant::now();
@@ -1182,7 +1209,9 @@ impl CoordinatorLink for ShmCoordinator {
     }
 
     fn next_done(&mut self, timeout: Duration) -> Result<Option<Done>, LinkError> {
-        let end = Instant::now() + timeout;
+        let start = Instant::now();
+        let end = start + timeout;
+        let spin = spin_budget();
         loop {
             if let Some(sample) = self
                 .done
@@ -1194,6 +1223,10 @@ impl CoordinatorLink for ShmCoordinator {
             let now = Instant::now();
             if now >= end {
                 return Ok(None);
+            }
+            if now - start < spin {
+                std::thread::yield_now();
+                continue;
             }
             wait_on(&self.listener, end - now)?;
         }

@@ -686,6 +686,12 @@ pub(crate) fn progress_bar(enabled: bool, steps: u64) -> indicatif::ProgressBar 
 /// Runs a scene end to end. Bad input fails before anything starts; a run stopped early (an
 /// agent died, a signal) still finishes its log and says so in [`RunOutcome::stopped`].
 pub fn run(req: &RunRequest) -> Result<RunOutcome> {
+    // Read by every agent process (and this one) as `swarm_agents::shm::spin_budget`.
+    if let Ok(v) = std::env::var("SWARM_SPIN_US")
+        && v.trim().parse::<u64>().is_err()
+    {
+        bail!("SWARM_SPIN_US={v:?}: expected a whole number of microseconds (0: block at once)");
+    }
     let mut config = scene::load(&req.scene, &Limits::of_this_machine())?;
     req.overrides.apply(&mut config)?;
     let steps = req.steps.unwrap_or(config.steps);

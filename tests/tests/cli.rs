@@ -351,6 +351,19 @@ fn usage_errors_exit_2_and_missing_steps_exit_1() {
         .status
         .success()
     );
+    // A spin budget that is not a number is refused before anything starts.
+    let out = swarm_tests::run_with_watchdog(
+        std::process::Command::new(swarm_tests::bin("swarm"))
+            .args(["run", scene.to_str().unwrap(), "--no-record"])
+            .env("SWARM_SPIN_US", "fifty"),
+        std::time::Duration::from_secs(60),
+    );
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        text(&out.stderr).contains("SWARM_SPIN_US=\"fifty\""),
+        "{}",
+        text(&out.stderr)
+    );
     let out = swarm(&["export", log.to_str().unwrap(), "--step", "4"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(
