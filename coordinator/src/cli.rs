@@ -66,9 +66,11 @@ pub enum Command {
         /// How agents talk: `auto` is the in-process engine for one agent, shared memory for more.
         #[arg(long, value_enum, default_value_t = TransportKind::Auto)]
         transport: TransportKind,
-        /// Steps the coordinator may command ahead of the last completed one.
-        #[arg(long, default_value_t = 2)]
-        window: u64,
+        /// Steps the coordinator may command ahead of the last completed one: a number, or
+        /// `auto` (the default): the agent count, at least 2, so that every agent of the
+        /// pipeline can work on its own step.
+        #[arg(long, default_value = "auto")]
+        window: String,
         /// Chunk compression of the log.
         #[arg(long, value_enum, default_value_t = CompressionArg::Zstd)]
         compression: CompressionArg,

@@ -71,6 +71,15 @@ pub fn run_cli(cli: Cli) -> Result<Outcome> {
                     anyhow::anyhow!("--agents takes a number or `auto`, not `{n}`")
                 })?),
             };
+            let window = match window.as_str() {
+                "auto" => None,
+                w => match w.parse::<u64>() {
+                    Ok(w) if w >= 1 => Some(w),
+                    _ => anyhow::bail!(
+                        "--window takes a number of steps (at least 1) or `auto`, not `{w}`"
+                    ),
+                },
+            };
             let req = run::RunRequest {
                 scene,
                 out,

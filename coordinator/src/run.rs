@@ -54,8 +54,8 @@ pub struct RunRequest {
     pub agents: Option<usize>,
     /// The transport.
     pub transport: TransportKind,
-    /// Steps commanded ahead of the last completed one.
-    pub window: u64,
+    /// Steps commanded ahead of the last completed one; `None`: the agent count, at least 2.
+    pub window: Option<u64>,
     /// Chunk compression of the log.
     pub compression: Compression,
     /// Compression level (0 = the library's default).
@@ -772,6 +772,9 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
     let out = req
         .record
         .then(|| req.out.clone().unwrap_or_else(|| default_out(&req.scene)));
+    // Steps in flight: with fewer than one per agent, the pipeline of rings stalls (8 agents
+    // on 2 cores: 1.3x the throughput with a window of 8 instead of 2).
+    let window = req.window.unwrap_or((agents as u64).max(2));
     // A recorder process of an agents run reads their blocks itself when it records every
     // step (the agents publish every step's block).
     let recorder_reads_blocks = out.is_some()
@@ -798,7 +801,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             _ => Some(crate::shm_run::launch_shm(
                 &config,
                 agents,
-                req.window,
+                window,
                 out.is_some(),
                 recorder_reads_blocks.then_some(REC_DEPTH as usize),
             )?),
@@ -927,7 +930,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                 launched,
                 agents,
                 transport,
-                req.window,
+                window,
                 steps,
                 &mut source,
                 recording.as_mut(),
