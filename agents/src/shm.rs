@@ -1355,35 +1355,9 @@ impl BlockReader {
         timeout: Duration,
         f: impl FnOnce(&[&[f64]]) -> T,
     ) -> Result<T, LinkError> {
-        let mut samples = Vec::with_capacity(self.subs.len());
-        for (agent, sub) in self.subs.iter().enumerate() {
-            let started = Instant::now();
-            let sample = loop {
-                if let Some(sample) = sub
-                    .receive()
-                    .map_err(|e| err(format!("receiving the block of agent {agent}"), e))?
-                {
-                    break sample;
-                }
-                if started.elapsed() > timeout {
-                    return Err(LinkError::PeerLost {
-                        peer: format!("agent {agent}"),
-                        what: format!("its block of step {step}"),
-                        waited: started.elapsed(),
-                    });
-                }
-                std::thread::sleep(Duration::from_micros(200));
-            };
-            let got = sample.user_header().step;
-            if got != step {
-                return Err(LinkError::OutOfOrder {
-                    what: format!("the block of agent {agent}"),
-                    expected: step,
-                    got,
-                });
-            }
-            samples.push(sample);
-        }
+        let samples = (0..self.subs.len())
+            .map(|agent| self.wait_for(agent, step, timeout))
+            .collect::<Result<Vec<_>, _>>()?;
         let blocks: Vec<&[f64]> = samples.iter().map(|s| s.payload()).collect();
         Ok(f(&blocks))
     }
@@ -1398,7 +1372,17 @@ impl BlockReader {
         timeout: Duration,
         f: &mut dyn FnMut(&[f64]),
     ) -> Result<(), LinkError> {
-        let what = format!("the block of agent {agent}");
+        f(self.wait_for(agent, step, timeout)?.payload());
+        Ok(())
+    }
+
+    /// Agent `agent`'s next block, which must be of `step`, polled for at most `timeout`.
+    fn wait_for(
+        &self,
+        agent: usize,
+        step: u64,
+        timeout: Duration,
+    ) -> Result<iceoryx2::sample::Sample<Svc, [f64], SliceHeader>, LinkError> {
         let sub = self.subs.get(agent).ok_or_else(|| {
             LinkError::transport(
                 "reading blocks",
@@ -1406,7 +1390,13 @@ impl BlockReader {
             )
         })?;
         let started = Instant::now();
-        while !take_slice(sub, step, f, &what)? {
+        let sample = loop {
+            if let Some(sample) = sub
+                .receive()
+                .map_err(|e| err(format!("receiving the block of agent {agent}"), e))?
+            {
+                break sample;
+            }
             if started.elapsed() > timeout {
                 return Err(LinkError::PeerLost {
                     peer: format!("agent {agent}"),
@@ -1415,8 +1405,16 @@ impl BlockReader {
                 });
             }
             std::thread::sleep(Duration::from_micros(200));
+        };
+        let got = sample.user_header().step;
+        if got != step {
+            return Err(LinkError::OutOfOrder {
+                what: format!("the block of agent {agent}"),
+                expected: step,
+                got,
+            });
         }
-        Ok(())
+        Ok(sample)
     }
 }
 

@@ -11,7 +11,7 @@ use swarm_agents::band::Assembler;
 use swarm_agents::threads::ThreadsCoordinator;
 use swarm_agents::transport::{DriveError, DriveOptions, StepReport, drive};
 use swarm_agents::{Engine, Grid, Rings, Scenario, SweepPath};
-use swarm_recorder::process::{REC_DEPTH, quantise};
+use swarm_recorder::process::{REC_DEPTH, quantise, quantise_ghosts};
 use swarm_recorder::{Compression, LogHeader, LogWriter, StepInfo, WriterOptions};
 
 /// Fewest cells an agent should own: below this a step costs less than the halo exchange.
@@ -551,14 +551,10 @@ impl Recording {
                 quantise(q, out);
             }
         };
-        let ghosts = match (ghosts, self.lossy.quantum) {
-            (Some(g), Some(q)) => Some(
-                g.into_iter()
-                    .map(|(i, j, x, y)| (i, j, (x / q).round() * q, (y / q).round() * q))
-                    .collect(),
-            ),
-            (g, _) => g,
-        };
+        let mut ghosts = ghosts;
+        if let (Some(g), Some(q)) = (ghosts.as_mut(), self.lossy.quantum) {
+            quantise_ghosts(q, g);
+        }
         let info = StepInfo {
             step: m,
             leader_displacements: report.ds.clone(),

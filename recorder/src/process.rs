@@ -236,6 +236,45 @@ pub struct BlockSource {
     pub quantum: Option<f64>,
 }
 
+/// A step's information as the values that follow a `CONFIG` or `BLOCKS` header: each set's
+/// `(dx, dy)`, then per agent compute and wait times (ns as f64); [`read_info`] reads them.
+fn info_values(info: &StepInfo) -> [Vec<f64>; 2] {
+    let ds = info
+        .leader_displacements
+        .iter()
+        .flat_map(|d| [d[0], d[1]])
+        .collect();
+    let times = info
+        .compute_ns
+        .iter()
+        .chain(&info.wait_ns)
+        .map(|&t| t as f64)
+        .collect();
+    [ds, times]
+}
+
+/// The step information of [`info_values`] for `sets` sets and `agents` agents.
+fn read_info(step: u64, values: &[f64], sets: usize, agents: usize) -> StepInfo {
+    let times = &values[2 * sets..2 * sets + 2 * agents];
+    StepInfo {
+        step,
+        leader_displacements: values[..2 * sets]
+            .chunks_exact(2)
+            .map(|c| [c[0], c[1]])
+            .collect(),
+        compute_ns: times[..agents].iter().map(|&t| t as u64).collect(),
+        wait_ns: times[agents..].iter().map(|&t| t as u64).collect(),
+    }
+}
+
+/// Rounds the positions of `ghosts` in place to multiples of `q` (lossy recording).
+pub fn quantise_ghosts(q: f64, ghosts: &mut [(i64, i64, f64, f64)]) {
+    for g in ghosts {
+        g.2 = (g.2 / q).round() * q;
+        g.3 = (g.3 / q).round() * q;
+    }
+}
+
 /// Rounds `values` in place to multiples of `q` (lossy recording).
 pub fn quantise(q: f64, values: &mut [f64]) {
     for v in values {
@@ -517,17 +556,7 @@ impl RecorderProcess {
         info: &StepInfo,
         fill: &mut dyn FnMut(&mut [f64]),
     ) -> Result<(), RecordError> {
-        let ds: Vec<f64> = info
-            .leader_displacements
-            .iter()
-            .flat_map(|d| [d[0], d[1]])
-            .collect();
-        let times: Vec<f64> = info
-            .compute_ns
-            .iter()
-            .chain(&info.wait_ns)
-            .map(|&t| t as f64)
-            .collect();
+        let [ds, times] = info_values(info);
         let h = RecHeader {
             step: info.step,
             kind: kind::CONFIG,
@@ -552,17 +581,7 @@ impl RecorderProcess {
                 "started without a block source: send configurations instead",
             ));
         }
-        let ds: Vec<f64> = info
-            .leader_displacements
-            .iter()
-            .flat_map(|d| [d[0], d[1]])
-            .collect();
-        let times: Vec<f64> = info
-            .compute_ns
-            .iter()
-            .chain(&info.wait_ns)
-            .map(|&t| t as f64)
-            .collect();
+        let [ds, times] = info_values(info);
         let h = RecHeader {
             step: info.step,
             kind: kind::BLOCKS,
@@ -840,20 +859,9 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         let p = sample.payload();
         match h.kind {
             kind::CONFIG => {
-                let k = h.agents as usize;
                 let (pos, rest) = p.split_at(conf_len);
-                let ds = rest[..2 * sets]
-                    .chunks_exact(2)
-                    .map(|c| [c[0], c[1]])
-                    .collect();
-                let times = &rest[2 * sets..2 * sets + 2 * k];
                 writer.write_configuration(h.step, pos)?;
-                writer.write_step_info(&StepInfo {
-                    step: h.step,
-                    leader_displacements: ds,
-                    compute_ns: times[..k].iter().map(|&t| t as u64).collect(),
-                    wait_ns: times[k..].iter().map(|&t| t as u64).collect(),
-                })?;
+                writer.write_step_info(&read_info(h.step, rest, sets, h.agents as usize))?;
             }
             kind::BLOCKS => {
                 let Some(b) = blocks.as_mut() else {
@@ -865,12 +873,8 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                         ),
                     ));
                 };
-                let k = h.agents as usize;
-                let ds: Vec<[f64; 2]> = p[..2 * sets]
-                    .chunks_exact(2)
-                    .map(|c| [c[0], c[1]])
-                    .collect();
-                let times = &p[2 * sets..2 * sets + 2 * k];
+                let info = read_info(h.step, p, sets, h.agents as usize);
+                let ds = &info.leader_displacements;
                 let checkpoint = h.flags & flags::STATE != 0;
                 // One set and no ghosts: positions straight from the blocks into the message
                 // (one pass); the blocks are stored only when the checkpoint needs them.
@@ -889,9 +893,9 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                                 for (a, block) in blocks.iter().enumerate() {
                                     asm.write_block_positions(a, block, out);
                                 }
-                                asm.write_leader_positions(&ds, out);
+                                asm.write_leader_positions(ds, out);
                             } else {
-                                asm.write_positions(&ds, out);
+                                asm.write_positions(ds, out);
                             }
                             if let Some(q) = quantum {
                                 quantise(q, out);
@@ -900,24 +904,16 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                     })
                     .map_err(|e| fail(format!("step {}", h.step), e))??;
                 let asm = &b.assembler;
-                writer.write_step_info(&StepInfo {
-                    step: h.step,
-                    leader_displacements: ds.clone(),
-                    compute_ns: times[..k].iter().map(|&t| t as u64).collect(),
-                    wait_ns: times[k..].iter().map(|&t| t as u64).collect(),
-                })?;
+                writer.write_step_info(&info)?;
                 if header.record_ghosts {
-                    let mut g = asm.ghost_positions(&ds);
+                    let mut g = asm.ghost_positions(ds);
                     if let Some(q) = quantum {
-                        for c in &mut g {
-                            c.2 = (c.2 / q).round() * q;
-                            c.3 = (c.3 / q).round() * q;
-                        }
+                        quantise_ghosts(q, &mut g);
                     }
                     writer.write_ghosts(h.step, &g)?;
                 }
                 if checkpoint {
-                    writer.write_state(&asm.state(h.step, &ds))?;
+                    writer.write_state(&asm.state(h.step, ds))?;
                 }
             }
             kind::GHOSTS => {
