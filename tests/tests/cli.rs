@@ -123,27 +123,39 @@ fn export_last_and_ghosts_match_the_engine() {
     assert_eq!(with_ghosts, want);
 }
 
+/// `swarm run` of `scene_text` with `agents` agents over `transport` into `agents.mcap`, which
+/// must succeed; the scene's path, the log's and the output.
+fn run_agents(
+    dir: &Scratch,
+    scene_text: &str,
+    agents: &str,
+    transport: &str,
+) -> (std::path::PathBuf, std::path::PathBuf, std::process::Output) {
+    let scene = dir.write("scene.toml", scene_text);
+    let log = dir.path("agents.mcap");
+    let out = swarm(&[
+        "run",
+        scene.to_str().unwrap(),
+        "-o",
+        log.to_str().unwrap(),
+        "--agents",
+        agents,
+        "--transport",
+        transport,
+    ]);
+    assert!(
+        out.status.success(),
+        "{transport} x {agents}: {}",
+        text(&out.stderr)
+    );
+    (scene, log, out)
+}
+
 #[test]
 fn agents_over_threads_and_shared_memory_write_the_same_log_as_the_engine() {
     for (transport, agents) in [("threads", "3"), ("shm", "1"), ("shm", "2"), ("shm", "5")] {
         let dir = Scratch::new(transport);
-        let scene = dir.write("scene.toml", SCENE);
-        let log = dir.path("agents.mcap");
-        let out = swarm(&[
-            "run",
-            scene.to_str().unwrap(),
-            "-o",
-            log.to_str().unwrap(),
-            "--agents",
-            agents,
-            "--transport",
-            transport,
-        ]);
-        assert!(
-            out.status.success(),
-            "{transport} x {agents}: {}",
-            text(&out.stderr)
-        );
+        let (scene, log, out) = run_agents(&dir, SCENE, agents, transport);
         assert!(
             text(&out.stdout).contains(&format!("{agents} over {transport}")),
             "{}",
@@ -209,19 +221,7 @@ motion = { kind = "uniform", speed = 0.05, direction = [1.0, -1.0] }
 "#;
     for agents in ["2", "4"] {
         let dir = Scratch::new("one-set");
-        let scene = dir.write("scene.toml", one_set);
-        let log = dir.path("shm.mcap");
-        let out = swarm(&[
-            "run",
-            scene.to_str().unwrap(),
-            "-o",
-            log.to_str().unwrap(),
-            "--agents",
-            agents,
-            "--transport",
-            "shm",
-        ]);
-        assert!(out.status.success(), "{agents}: {}", text(&out.stderr));
+        let (_, log, _) = run_agents(&dir, one_set, agents, "shm");
         assert_log_matches_engine(&dir, log.to_str().unwrap(), one_set, 34);
         let verify = swarm(&["verify", log.to_str().unwrap()]);
         assert!(
