@@ -28,6 +28,8 @@ struct Options {
     /// Largest size at which the reference path is timed (it is slow).
     reference_max: usize,
     block: Option<usize>,
+    /// Kernel variants timed besides the detected one, interleaved with it.
+    isas: Vec<Isa>,
     csv: Option<String>,
     chart: Option<String>,
 }
@@ -43,6 +45,7 @@ fn parse() -> Result<Options, String> {
         warmup: 20,
         reference_max: 4096,
         block: None,
+        isas: Vec::new(),
         csv: None,
         chart: None,
     };
@@ -67,12 +70,45 @@ fn parse() -> Result<Options, String> {
             "--warmup" => o.warmup = num(value()?)? as u64,
             "--reference-max" => o.reference_max = num(value()?)?,
             "--block" => o.block = Some(num(value()?)?),
+            "--isas" => {
+                let v = value()?;
+                o.isas = if v == "all" {
+                    [Isa::Avx512, Isa::Avx2, Isa::Portable]
+                        .into_iter()
+                        .filter(|&i| i.available() && i != Isa::detect())
+                        .collect()
+                } else {
+                    list(v).iter().map(|v| isa(v)).collect::<Result<_, _>>()?
+                }
+            }
             "--csv" => o.csv = Some(value()?),
             "--chart" => o.chart = Some(value()?),
             _ => return Err(format!("unknown option {flag}")),
         }
     }
     Ok(o)
+}
+
+fn isa(name: &str) -> Result<Isa, String> {
+    let isa = match name {
+        "avx512" => Isa::Avx512,
+        "avx2" => Isa::Avx2,
+        "portable" => Isa::Portable,
+        _ => return Err(format!("--isas: unknown kernel {name} (avx512, avx2, portable)")),
+    };
+    if !isa.available() {
+        return Err(format!("--isas: this CPU does not run {name}"));
+    }
+    Ok(isa)
+}
+
+/// The name of a forced kernel variant's path in lines and the CSV.
+fn isa_name(isa: Isa) -> &'static str {
+    match isa {
+        Isa::Avx512 => "avx512",
+        Isa::Avx2 => "avx2",
+        Isa::Portable => "portable",
+    }
 }
 
 fn law(name: &str) -> Result<Law, String> {
@@ -174,6 +210,9 @@ fn run(o: &Options) -> Result<Vec<Row>, String> {
                 let s = scene(law, n, leader)?;
                 let updates = (n * n * s.leaders.len()) as f64;
                 let mut paths = vec![("fast", SweepPath::Fast)];
+                for &isa in &o.isas {
+                    paths.push((isa_name(isa), SweepPath::FastWith(isa)));
+                }
                 if n <= o.reference_max {
                     paths.push(("reference", SweepPath::Reference));
                 }
@@ -243,7 +282,7 @@ fn run(o: &Options) -> Result<Vec<Row>, String> {
                     }
                     rows.push(row);
                 }
-                if let [(_, f), (_, r)] = &cases[..] {
+                if let [(_, f), .., ("reference", r)] = &cases[..] {
                     let ratio: Vec<f64> = r.cpu.iter().zip(&f.cpu).map(|(r, f)| r / f).collect();
                     line += &format!(" speedup={:.1}", median(ratio));
                 }

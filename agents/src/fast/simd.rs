@@ -80,7 +80,7 @@ pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool)
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => avx512_rows::<F, S, false>,
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 if std::arch::is_x86_feature_detected!("fma") => match transposed {
+        Isa::Avx2 if fma_adds_pay() => match transposed {
             false => avx2_fma::<F, S, false>,
             true => avx2_fma::<F, S, true>,
         },
@@ -91,6 +91,25 @@ pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool)
         },
         _ => portable::<F, S>,
     }
+}
+
+/// Whether the AVX2 kernel sends half its adds through the multiply-add units: on AMD CPUs with
+/// FMA only. Measured (`kernel_bench --isas`): 1.15x faster for FNI on AMD Zen 3 (session 5);
+/// on an Intel Xeon with AVX-512 (Sapphire Rapids class), FNI at N = 1024, where 0.15% of the
+/// displacements are subnormal, 2.7 ns per cell update against 1.4 ns add-only, because an
+/// Intel multiply-add with a subnormal operand takes a microcode assist (adds do not).
+#[cfg(target_arch = "x86_64")]
+fn fma_adds_pay() -> bool {
+    if !std::arch::is_x86_feature_detected!("fma") {
+        return false;
+    }
+    // Leaf 0: the vendor string.
+    let id = std::arch::x86_64::__cpuid(0);
+    let vendor: Vec<u8> = [id.ebx, id.edx, id.ecx]
+        .iter()
+        .flat_map(|r| r.to_le_bytes())
+        .collect();
+    vendor == b"AuthenticAMD"
 }
 
 #[inline(always)]
@@ -183,7 +202,10 @@ unsafe fn portable<const F: usize, const S: usize>(
 /// Half the vectors add through the multiply-add units, `s * 1 + q` (one rounding of an exact
 /// product, so the bits of `s + q`; the `1` is hidden from the compiler, which would otherwise
 /// fold it back into an add): Zen 3 has two add pipes and two multiply-add pipes, and the adds
-/// were the bottleneck once loads were shared. Each lane adds its slots in the portable order
+/// were the bottleneck once loads were shared. Only where that was measured to pay, though
+/// ([`fma_adds_pay`]): on Intel a multiply-add with a subnormal operand takes a microcode
+/// assist, and a large lattice has a band of subnormal displacements where the perturbation
+/// dies out. Each lane adds its slots in the portable order
 /// and multiplies and adds separately for the combination, so the bits are the reference's.
 /// The portable kernel compiled for AVX2 was 7x slower for MI on AMD Zen 3 (measured with
 /// `scripts/bench-kernel`).
@@ -199,7 +221,7 @@ unsafe fn avx2_fma<const F: usize, const S: usize, const T: bool>(
     unsafe { avx2_body::<F, S, T, true>(out, ins, n, c) }
 }
 
-/// [`avx2_fma`] with every add an add, for CPUs with AVX2 but not FMA.
+/// [`avx2_fma`] with every add an add, for CPUs where multiply-adds do not pay.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn avx2_add<const F: usize, const S: usize, const T: bool>(
@@ -625,11 +647,15 @@ mod tests {
                 ));
             }
         }
-        // The add-only AVX2 kernel, which `select` picks only on CPUs without FMA.
+        // Both AVX2 kernels, whichever `select` picks on this CPU.
         #[cfg(target_arch = "x86_64")]
         if Isa::Avx2.available() {
             variants.push(("Avx2 add-only".into(), false, avx2_add::<F, S, false>));
             variants.push(("Avx2 add-only".into(), true, avx2_add::<F, S, true>));
+            if std::arch::is_x86_feature_detected!("fma") {
+                variants.push(("Avx2 fma".into(), false, avx2_fma::<F, S, false>));
+                variants.push(("Avx2 fma".into(), true, avx2_fma::<F, S, true>));
+            }
         }
         for (isa, transposed, run) in variants {
             for n in 1..40usize {
