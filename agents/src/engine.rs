@@ -97,7 +97,8 @@ pub struct Engine {
     block_steps: usize,
 }
 
-/// Cache the fast path's steps in flight aim to stay within (the L2 is 4 MiB per core here).
+/// Cache the fast path's steps in flight aim to stay within: about one core's L2 (2 MiB on the
+/// Xeon measured on 2026-12-18; 512 KiB on the Zen 3 before, where N = 1024 still gained).
 const BLOCK_BUDGET: usize = 2 << 20;
 
 impl Engine {
