@@ -367,6 +367,17 @@ pub struct Assembler {
 impl Assembler {
     /// An assembler for `agents` agents running `scenario`.
     pub fn new(scenario: &Scenario, agents: usize) -> Result<Assembler, ModelError> {
+        Assembler::with_tile(scenario, agents, TILE)
+    }
+
+    /// [`Assembler::new`] visiting the configuration in `tile x tile` tiles instead of the
+    /// default (for `examples/assemble_bench.rs`, which compares tile sizes side by side).
+    pub fn with_tile(
+        scenario: &Scenario,
+        agents: usize,
+        tile: usize,
+    ) -> Result<Assembler, ModelError> {
+        assert!(tile >= 1, "tiles of at least one cell");
         let depth = scenario.law.depth();
         let grid = Grid::new(scenario.size, depth)?;
         let n = grid.size();
@@ -404,7 +415,7 @@ impl Assembler {
                     .map(|a| {
                         let from = rings.count(0, bounds[a]);
                         let to = rings.count(0, bounds[a + 1]);
-                        stretches(&row_major[from..to], n)
+                        stretches(&row_major[from..to], n, tile)
                     })
                     .collect()
             })
@@ -660,22 +671,32 @@ struct Stretch {
 }
 
 /// Side of the square tiles of the row-major fields that [`stretches`] visits one at a time.
-const TILE: usize = 32;
+///
+/// Eight rows, because a tile's rows share their L1 sets when the row pitch is a multiple of
+/// 4 KiB (N = 256, 1024: 16 bytes per cell), and 8 lines fit an L1 set's 8 (Zen 3) or 12
+/// (Sapphire Rapids) ways; eight columns, because then each of the tile's rings gives one
+/// cache line of `x` and one of `y`. Measured on the Xeon of 2026-12-18, corner leader, 2
+/// agents (`assemble_bench --sizes 256,1000,1024,2048 --tiles 4,8,16,32 --reps 9`, output in
+/// `scripts/results/recording/assemble.txt`): `write_block_positions` 5.2 ns per cell at
+/// N = 1024 against 8.2 with tiles of 32 (2.3 against 5.4 in a quieter run), 1.7 against 4.4
+/// at N = 256, 8.5 against 12.1 at N = 2048, 2.8 against 3.3 at N = 1000; `apply_block` as
+/// fast or faster.
+const TILE: usize = 8;
 
 /// The stretches that store a block whose `k`-th cell (ring order) goes to row-major index
-/// `row_major[k]`, tile by tile of the `n x n` fields.
+/// `row_major[k]`, tile by tile (`tile x tile` cells) of the `n x n` fields.
 ///
 /// Ring order crosses rows: a corner leader's ring is a column and a row, so storing a block in
 /// ring order writes one cell per row of a column, 16 KiB apart at N = 1024, a page and a cache
-/// line per cell. Visiting the destination in `TILE x TILE` tiles (ring order kept within a tile)
+/// line per cell. Visiting the destination in tiles (ring order kept within a tile)
 /// keeps the pages and lines a tile touches few enough to stay cached; within a tile, cells
 /// that are consecutive in the block and equally spaced in the fields (a row segment, step 1; a
 /// column segment, step `n`) become one stretch.
-fn stretches(row_major: &[u32], n: usize) -> Vec<Stretch> {
-    let tiles_per_row = n.div_ceil(TILE);
+fn stretches(row_major: &[u32], n: usize, tile: usize) -> Vec<Stretch> {
+    let tiles_per_row = n.div_ceil(tile);
     let tile_of = |q: u32| {
         let q = q as usize;
-        (q / n / TILE) * tiles_per_row + (q % n) / TILE
+        (q / n / tile) * tiles_per_row + (q % n) / tile
     };
     // Counting sort of the block's cells by tile, stable: ring order within a tile.
     let mut start = vec![0u32; tiles_per_row * tiles_per_row + 1];
@@ -721,19 +742,22 @@ fn stretches(row_major: &[u32], n: usize) -> Vec<Stretch> {
 mod tests {
     use super::*;
 
-    /// The stretches of a block cover each of its cells exactly once, at its own row-major index.
+    /// The stretches of a block cover each of its cells exactly once, at its own row-major
+    /// index, whatever the tile size.
     fn check(row_major: &[u32], n: usize) {
-        let mut seen = vec![None; row_major.len()];
-        for s in stretches(row_major, n) {
-            assert!(s.len >= 1 && s.step >= 1);
-            for t in 0..s.len {
-                let k = (s.src + t) as usize;
-                assert!(seen[k].is_none(), "cell {k} stored twice");
-                seen[k] = Some(s.dst + t * s.step);
+        for tile in [1, 3, TILE, 32] {
+            let mut seen = vec![None; row_major.len()];
+            for s in stretches(row_major, n, tile) {
+                assert!(s.len >= 1 && s.step >= 1);
+                for t in 0..s.len {
+                    let k = (s.src + t) as usize;
+                    assert!(seen[k].is_none(), "cell {k} stored twice (tile {tile})");
+                    seen[k] = Some(s.dst + t * s.step);
+                }
             }
-        }
-        for (k, (&q, got)) in row_major.iter().zip(&seen).enumerate() {
-            assert_eq!(*got, Some(q), "cell {k} of the block");
+            for (k, (&q, got)) in row_major.iter().zip(&seen).enumerate() {
+                assert_eq!(*got, Some(q), "cell {k} of the block (tile {tile})");
+            }
         }
     }
 
