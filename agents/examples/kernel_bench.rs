@@ -94,7 +94,11 @@ fn isa(name: &str) -> Result<Isa, String> {
         "avx512" => Isa::Avx512,
         "avx2" => Isa::Avx2,
         "portable" => Isa::Portable,
-        _ => return Err(format!("--isas: unknown kernel {name} (avx512, avx2, portable)")),
+        _ => {
+            return Err(format!(
+                "--isas: unknown kernel {name} (avx512, avx2, portable)"
+            ));
+        }
     };
     if !isa.available() {
         return Err(format!("--isas: this CPU does not run {name}"));

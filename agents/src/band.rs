@@ -19,8 +19,13 @@
 //! 5. [`BlockCore::compute_tail`], then [`BlockCore::pack_outer`] for the outer neighbour;
 //! 6. [`BlockCore::pack_block`] for whoever records the configuration.
 //!
-//! Every message is, set by set, the `x` then the `y` displacements of its rings' cells in ring
-//! order (row-major within a ring).
+//! Every halo message is, set by set, the `x` then the `y` displacements of its rings' cells in
+//! ring order (row-major within a ring). A block ([`BlockCore::pack_block`]) is, set by set, the
+//! `x` then the `y` displacements of the agent's cells in *tile order*: the configuration cut
+//! into tiles of [`TILE`] x [`TILE`] cells, tiles in row-major order, ring order within a tile
+//! ([`tile_order`]). So whoever puts blocks back into the row-major configuration
+//! ([`Assembler`]) reads each block front to back and writes one small tile at a time, which
+//! cache and TLB hold: in ring order a corner leader's ring is a column, one cell per row.
 //!
 //! ## Stale halos (an approximate mode)
 //!
@@ -39,7 +44,7 @@
 //! longer waits for its inner neighbour's step `m`, and neighbours may run up to `k + 1` steps
 //! apart. With `k = 0` this is the exact law above.
 
-use crate::fast::{Isa, RingField};
+use crate::fast::{Gather, Isa, RingField};
 use crate::lattice::{Grid, Rings};
 use crate::{ModelError, Scenario};
 
@@ -86,6 +91,8 @@ struct BandHistory {
     hi: usize,
     /// The band, its halos and the fictitious cells they source.
     field: RingField,
+    /// The own cells in tile order (the block's order).
+    block: Gather,
 }
 
 /// One agent's share of every history: its bands, their halos, and the fields around them.
@@ -122,11 +129,14 @@ impl BlockCore {
             let bounds = partition(&rings, agents, depth)?;
             let (lo, hi) = (bounds[agent], bounds[agent + 1]);
             let field = RingField::new(&grid, &rings, scenario.law, lo, hi, isa);
+            let order = tile_order(&row_major(&grid, &rings, lo, hi), grid.size(), TILE);
+            let block = field.gather_plan(&rings, lo, hi, &order);
             histories.push(BandHistory {
                 rings,
                 lo,
                 hi,
                 field,
+                block,
             });
         }
         Ok(BlockCore {
@@ -346,9 +356,18 @@ impl BlockCore {
         self.len_of(|h| self.tail(h))
     }
 
-    /// Every own cell of every history at the current step (see the module docs for layout).
+    /// Every own cell of every history at the current step, in tile order (see the module
+    /// docs).
     pub fn pack_block(&self, out: &mut [f64]) {
-        self.gather(out, |h| (h.lo, h.hi));
+        let mut at = 0;
+        for h in &self.histories {
+            let c = h.rings.count(h.lo, h.hi);
+            assert!(at + 2 * c <= out.len(), "output buffer of the wrong length");
+            let (xs, ys) = out[at..at + 2 * c].split_at_mut(c);
+            h.field.gather(&h.block, xs, ys);
+            at += 2 * c;
+        }
+        assert_eq!(at, out.len(), "output buffer of the wrong length");
     }
 }
 
@@ -370,8 +389,9 @@ impl Assembler {
         Assembler::with_tile(scenario, agents, TILE)
     }
 
-    /// [`Assembler::new`] visiting the configuration in `tile x tile` tiles instead of the
-    /// default (for `examples/assemble_bench.rs`, which compares tile sizes side by side).
+    /// [`Assembler::new`] for blocks in the tile order of `tile x tile` tiles instead of
+    /// [`TILE`] (for `examples/assemble_bench.rs`, which compares tile sizes side by side:
+    /// agents always send [`TILE`] order).
     pub fn with_tile(
         scenario: &Scenario,
         agents: usize,
@@ -398,24 +418,13 @@ impl Assembler {
             .iter()
             .map(|_| (vec![0.0; n * n], vec![0.0; n * n]))
             .collect();
-        let (stride, d) = (grid.stride(), grid.depth());
         let stretches = histories
             .iter()
             .map(|(rings, bounds)| {
-                // The row-major true index of every cell in ring order.
-                let row_major: Vec<u32> = rings
-                    .rings(0, rings.max_ring() + 1)
-                    .iter()
-                    .map(|&k| {
-                        let k = k as usize;
-                        ((k / stride - d) * n + (k % stride - d)) as u32
-                    })
-                    .collect();
                 (0..agents)
                     .map(|a| {
-                        let from = rings.count(0, bounds[a]);
-                        let to = rings.count(0, bounds[a + 1]);
-                        stretches(&row_major[from..to], n, tile)
+                        let rm = row_major(&grid, rings, bounds[a], bounds[a + 1]);
+                        stretches(&rm, &tile_order(&rm, n, tile), n)
                     })
                     .collect()
             })
@@ -661,7 +670,7 @@ impl Assembler {
 }
 
 /// A stretch of a block stored into the row-major fields: the block's cells `src..src + len`
-/// (ring order) go to row-major indices `dst, dst + step, ..`.
+/// go to row-major indices `dst, dst + step, ..`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Stretch {
     src: u32,
@@ -670,35 +679,40 @@ struct Stretch {
     step: u32,
 }
 
-/// Side of the square tiles of the row-major fields that [`stretches`] visits one at a time.
+/// Side of the square tiles of a block's order ([`tile_order`]).
 ///
 /// Eight rows, because a tile's rows share their L1 sets when the row pitch is a multiple of
 /// 4 KiB (N = 256, 1024: 16 bytes per cell), and 8 lines fit an L1 set's 8 (Zen 3) or 12
 /// (Sapphire Rapids) ways; eight columns, because then each of the tile's rings gives one
 /// cache line of `x` and one of `y`. Measured on the Xeon of 2026-12-18, corner leader, 2
 /// agents (`assemble_bench --sizes 256,1000,1024,2048 --tiles 4,8,16,32 --reps 9`, output in
-/// `scripts/results/recording/assemble.txt`): `write_block_positions` 5.2 ns per cell at
-/// N = 1024 against 8.2 with tiles of 32 (2.3 against 5.4 in a quieter run), 1.7 against 4.4
-/// at N = 256, 8.5 against 12.1 at N = 2048, 2.8 against 3.3 at N = 1000; `apply_block` as
-/// fast or faster.
-const TILE: usize = 8;
+/// `scripts/results/recording/assemble.txt`).
+pub const TILE: usize = 8;
 
-/// The stretches that store a block whose `k`-th cell (ring order) goes to row-major index
-/// `row_major[k]`, tile by tile (`tile x tile` cells) of the `n x n` fields.
-///
-/// Ring order crosses rows: a corner leader's ring is a column and a row, so storing a block in
-/// ring order writes one cell per row of a column, 16 KiB apart at N = 1024, a page and a cache
-/// line per cell. Visiting the destination in tiles (ring order kept within a tile)
-/// keeps the pages and lines a tile touches few enough to stay cached; within a tile, cells
-/// that are consecutive in the block and equally spaced in the fields (a row segment, step 1; a
-/// column segment, step `n`) become one stretch.
-fn stretches(row_major: &[u32], n: usize, tile: usize) -> Vec<Stretch> {
+/// The true row-major index (`j * n + i`) of every cell of rings `a..b`, in ring order.
+fn row_major(grid: &Grid, rings: &Rings, a: usize, b: usize) -> Vec<u32> {
+    let (n, stride, d) = (grid.size(), grid.stride(), grid.depth());
+    rings
+        .rings(a, b)
+        .iter()
+        .map(|&k| {
+            let k = k as usize;
+            ((k / stride - d) * n + (k % stride - d)) as u32
+        })
+        .collect()
+}
+
+/// The tile order of cells whose `k`-th (in ring order) has row-major index `row_major[k]`:
+/// the ring-order positions `k`, sorted by the `tile x tile` tile of the `n x n` configuration
+/// they fall in (tiles in row-major order), ring order kept within a tile.
+pub fn tile_order(row_major: &[u32], n: usize, tile: usize) -> Vec<u32> {
+    assert!(tile >= 1, "tiles of at least one cell");
     let tiles_per_row = n.div_ceil(tile);
     let tile_of = |q: u32| {
         let q = q as usize;
         (q / n / tile) * tiles_per_row + (q % n) / tile
     };
-    // Counting sort of the block's cells by tile, stable: ring order within a tile.
+    // Counting sort by tile, stable.
     let mut start = vec![0u32; tiles_per_row * tiles_per_row + 1];
     for &q in row_major {
         start[tile_of(q) + 1] += 1;
@@ -712,24 +726,32 @@ fn stretches(row_major: &[u32], n: usize, tile: usize) -> Vec<Stretch> {
         sorted[start[t] as usize] = k as u32;
         start[t] += 1;
     }
+    sorted
+}
+
+/// The stretches that store a block whose `p`-th cell is the ring-order cell `order[p]`, which
+/// goes to row-major index `row_major[order[p]]`: consecutive cells of the block equally spaced
+/// in the fields (a row segment, step 1; a column segment within a tile, step `n`) make one
+/// stretch.
+fn stretches(row_major: &[u32], order: &[u32], n: usize) -> Vec<Stretch> {
+    debug_assert!(n >= 1);
     let mut out: Vec<Stretch> = Vec::new();
-    for &k in &sorted {
+    for (p, &k) in order.iter().enumerate() {
         let q = row_major[k as usize];
         if let Some(s) = out.last_mut() {
             let last = s.dst + (s.len - 1) * s.step;
-            let next_in_block = k == s.src + s.len;
-            if next_in_block && s.len == 1 && q > last {
+            if s.len == 1 && q > last {
                 s.step = q - last;
                 s.len = 2;
                 continue;
             }
-            if next_in_block && s.len > 1 && q == last + s.step {
+            if s.len > 1 && q == last + s.step {
                 s.len += 1;
                 continue;
             }
         }
         out.push(Stretch {
-            src: k,
+            src: p as u32,
             dst: q,
             len: 1,
             step: 1,
@@ -742,21 +764,38 @@ fn stretches(row_major: &[u32], n: usize, tile: usize) -> Vec<Stretch> {
 mod tests {
     use super::*;
 
-    /// The stretches of a block cover each of its cells exactly once, at its own row-major
-    /// index, whatever the tile size.
+    /// Whatever the tile size: the tile order is a permutation of the cells, tile after tile,
+    /// ring order within a tile; and the stretches of a block in that order store each of its
+    /// cells exactly once, at its own row-major index.
     fn check(row_major: &[u32], n: usize) {
         for tile in [1, 3, TILE, 32] {
+            let order = tile_order(row_major, n, tile);
+            let tile_of = |k: u32| {
+                let q = row_major[k as usize] as usize;
+                ((q / n) / tile, (q % n) / tile)
+            };
+            let mut sorted = order.clone();
+            sorted.sort_unstable();
+            assert!(sorted.iter().copied().eq(0..row_major.len() as u32));
+            for w in order.windows(2) {
+                let (a, b) = (tile_of(w[0]), tile_of(w[1]));
+                assert!(a < b || (a == b && w[0] < w[1]), "tile order (tile {tile})");
+            }
             let mut seen = vec![None; row_major.len()];
-            for s in stretches(row_major, n, tile) {
+            for s in stretches(row_major, &order, n) {
                 assert!(s.len >= 1 && s.step >= 1);
                 for t in 0..s.len {
-                    let k = (s.src + t) as usize;
-                    assert!(seen[k].is_none(), "cell {k} stored twice (tile {tile})");
-                    seen[k] = Some(s.dst + t * s.step);
+                    let p = (s.src + t) as usize;
+                    assert!(seen[p].is_none(), "cell {p} stored twice (tile {tile})");
+                    seen[p] = Some(s.dst + t * s.step);
                 }
             }
-            for (k, (&q, got)) in row_major.iter().zip(&seen).enumerate() {
-                assert_eq!(*got, Some(q), "cell {k} of the block (tile {tile})");
+            for (p, (&k, got)) in order.iter().zip(&seen).enumerate() {
+                assert_eq!(
+                    *got,
+                    Some(row_major[k as usize]),
+                    "cell {p} of the block (tile {tile})"
+                );
             }
         }
     }

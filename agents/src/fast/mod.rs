@@ -243,6 +243,29 @@ impl RingField {
         }
     }
 
+    /// A gather of rings `a..b` in another order: the `p`-th value [`RingField::gather`]
+    /// writes is the cell at ring-order position `order[p]` (counted from ring `a`'s first
+    /// cell), so `order` must be a permutation of `0..rings.count(a, b)`.
+    pub fn gather_plan(&self, rings: &Rings, a: usize, b: usize, order: &[u32]) -> Gather {
+        let locs = &self.order_loc[self.locations_of(rings, a, b)];
+        assert_eq!(
+            order.len(),
+            locs.len(),
+            "one position per cell of the rings"
+        );
+        Gather(order.iter().map(|&k| locs[k as usize]).collect())
+    }
+
+    /// The cells of `plan` (from [`RingField::gather_plan`] of this field) into `xs`, `ys`.
+    pub fn gather(&self, plan: &Gather, xs: &mut [f64], ys: &mut [f64]) {
+        assert!(xs.len() == plan.0.len() && ys.len() == plan.0.len());
+        let buf = as_f64(&self.buf);
+        for ((&at, x), y) in plan.0.iter().zip(xs).zip(ys) {
+            *x = buf[2 * at as usize];
+            *y = buf[2 * at as usize + 1];
+        }
+    }
+
     /// Where the primary locations of rings `a..b` (stored rings of `rings`, the rings this
     /// field was built for) sit in `order_loc`.
     fn locations_of(&self, rings: &Rings, a: usize, b: usize) -> std::ops::Range<usize> {
@@ -329,6 +352,17 @@ impl RingField {
         let g = self.plan.depth;
         let rings_fit = budget / ring_bytes;
         (rings_fit.saturating_sub(2 * g + 1) / (2 * g)).clamp(1, 32)
+    }
+}
+
+/// The storage locations a [`RingField::gather`] reads, in the order it writes them.
+#[derive(Debug, Clone)]
+pub struct Gather(Vec<u32>);
+
+impl Gather {
+    /// Heap bytes held.
+    pub fn bytes(&self) -> usize {
+        4 * self.0.len()
     }
 }
 
