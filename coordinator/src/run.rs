@@ -394,6 +394,46 @@ impl Initial for Assembler {
     }
 }
 
+/// `C(0)` of an agents run as a fresh [`Assembler`] gives it (every cell at rest, every set at
+/// zero displacement), without building one.
+struct AtRest {
+    grid: Grid,
+    sets: usize,
+}
+
+impl Initial for AtRest {
+    fn leader_displacements(&self) -> Vec<[f64; 2]> {
+        vec![[0.0, 0.0]; self.sets]
+    }
+    fn write_positions(&self, out: &mut [f64]) {
+        let n = self.grid.size();
+        assert_eq!(out.len(), 2 * n * n, "a configuration of {n} x {n} cells");
+        for (k, p) in out.chunks_exact_mut(2).enumerate() {
+            // `+ 0.0` as the assembler adds the (zero) displacement.
+            p[0] = (k % n) as f64 + 0.0;
+            p[1] = (k / n) as f64 + 0.0;
+        }
+    }
+    fn ghost_positions(&self) -> Vec<(i64, i64, f64, f64)> {
+        self.grid
+            .ghosts()
+            .into_iter()
+            .map(|(gh, _)| {
+                let (i, j) = self.grid.coords(gh as usize);
+                (i as i64, j as i64, i as f64 + 0.0, j as f64 + 0.0)
+            })
+            .collect()
+    }
+    fn state(&self) -> swarm_agents::EngineState {
+        let cells = self.grid.padded_cells();
+        swarm_agents::EngineState {
+            step: 0,
+            fields: vec![(vec![0.0; cells], vec![0.0; cells]); self.sets],
+            leader_displacements: Initial::leader_displacements(self),
+        }
+    }
+}
+
 /// Where the log is written: by this process, or by a `swarm-recorder` process.
 enum Backend {
     Inline(Box<LogWriter>),
@@ -446,15 +486,19 @@ impl Recording {
     }
 
     /// Starts a `swarm-recorder` process for the log and hands it `C(0)`.
-    pub fn spawn_process(
+    /// Records through a recorder process started with
+    /// [`swarm_recorder::process::RecorderProcess::start`] (attaching to it first).
+    pub fn with_process(
+        mut process: swarm_recorder::process::RecorderProcess,
         opts: &swarm_recorder::process::RecorderOptions,
         lossy: Lossy,
         initial: &dyn Initial,
     ) -> Result<Recording> {
-        let p = swarm_recorder::process::RecorderProcess::spawn(opts)
+        process
+            .attach()
             .with_context(|| format!("starting the recorder for {}", opts.out.display()))?;
         let mut rec = Recording {
-            backend: Backend::Process(Box::new(p)),
+            backend: Backend::Process(Box::new(process)),
             write_time: Duration::ZERO,
             lossy,
             scratch: Vec::new(),
@@ -778,6 +822,28 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         && transport == TransportKind::Shm
         && config.record.every == 1;
     let prepared = Instant::now();
+    let recorder_options = |path: &PathBuf,
+                            virtual_per_step: usize,
+                            blocks: Option<swarm_recorder::process::BlockSource>|
+     -> Result<swarm_recorder::process::RecorderOptions> {
+        Ok(swarm_recorder::process::RecorderOptions {
+            exe: crate::shm_run::sibling_exe("swarm-recorder")?,
+            prefix: swarm_agents::shm::unique_prefix("rec"),
+            out: path.clone(),
+            header: log_header(&config, steps),
+            compression: req.compression,
+            compression_level: req.compression_level,
+            compression_threads: req.compression_threads,
+            virtual_per_step,
+            blocks,
+        })
+    };
+    let start_recorder = |opts: &swarm_recorder::process::RecorderOptions| {
+        swarm_recorder::process::RecorderProcess::start(opts)
+            .with_context(|| format!("starting the recorder for {}", opts.out.display()))
+    };
+    // A recorder process started while this process builds its side of an agents run.
+    let mut early_recorder = None;
     // A single-process run builds its engine (the reference path's when an approximate sweep
     // replaces it: only C(0) and the ring counts are taken from it); an agents run builds the
     // assembler of their blocks, which also gives C(0), the first record.
@@ -802,42 +868,60 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
                 recorder_reads_blocks.then_some(REC_DEPTH as usize),
             )?),
         };
-        Start::Agents(Box::new((Assembler::new(scenario, agents)?, launched)))
+        // The recorder next, so that its start-up overlaps the assembler's.
+        if let Some(path) = out
+            .as_ref()
+            .filter(|_| req.recorder == RecorderKind::Process)
+        {
+            let blocks = match &launched {
+                Some(l) if recorder_reads_blocks => Some(swarm_recorder::process::BlockSource {
+                    reader: l.block_reader().clone(),
+                    scenario_file: l.scenario_file().to_owned(),
+                    quantum: config.record.quantum,
+                }),
+                _ => None,
+            };
+            let opts = recorder_options(path, 0, blocks)?;
+            early_recorder = Some((start_recorder(&opts)?, opts));
+        }
+        // A recorder that reads the blocks assembles them itself: this process then needs
+        // no assembler, and `C(0)` is the lattice at rest.
+        let assembler = if recorder_reads_blocks {
+            None
+        } else {
+            Some(Assembler::new(scenario, agents)?)
+        };
+        Start::Agents(Box::new((assembler, launched)))
+    };
+    let at_rest = AtRest {
+        grid: Grid::new(scenario.size, scenario.law.depth())?,
+        sets: scenario.leaders.len(),
     };
     let initial: &dyn Initial = match &start {
         Start::Engine(e) => e.as_ref(),
-        Start::Agents(a) => &a.0,
+        Start::Agents(a) => match &a.0 {
+            Some(assembler) => assembler,
+            None => &at_rest,
+        },
     };
     let mut recording = match &out {
         Some(path) if req.recorder == RecorderKind::Process => {
-            let virtual_per_step = match &start {
-                Start::Engine(engine) if config.record.virtual_configs => (0..engine.sets())
-                    .map(|a| engine.rings(a).max_ring() + 1)
-                    .sum(),
-                _ => 0,
+            let (process, opts) = match early_recorder.take() {
+                Some(started) => started,
+                None => {
+                    let virtual_per_step = match &start {
+                        Start::Engine(engine) if config.record.virtual_configs => (0..engine
+                            .sets())
+                            .map(|a| engine.rings(a).max_ring() + 1)
+                            .sum(),
+                        _ => 0,
+                    };
+                    let opts = recorder_options(path, virtual_per_step, None)?;
+                    (start_recorder(&opts)?, opts)
+                }
             };
-            let opts = swarm_recorder::process::RecorderOptions {
-                exe: crate::shm_run::sibling_exe("swarm-recorder")?,
-                prefix: swarm_agents::shm::unique_prefix("rec"),
-                out: path.clone(),
-                header: log_header(&config, steps),
-                compression: req.compression,
-                compression_level: req.compression_level,
-                compression_threads: req.compression_threads,
-                virtual_per_step,
-                blocks: match &start {
-                    Start::Agents(a) if recorder_reads_blocks => {
-                        let launched = a.1.as_ref().context("agents were not launched")?;
-                        Some(swarm_recorder::process::BlockSource {
-                            reader: launched.block_reader().clone(),
-                            scenario_file: launched.scenario_file().to_owned(),
-                            quantum: config.record.quantum,
-                        })
-                    }
-                    _ => None,
-                },
-            };
-            Some(Recording::spawn_process(
+            Some(Recording::with_process(
+                process,
                 &opts,
                 Lossy::of(&config.record),
                 initial,
@@ -1031,9 +1115,10 @@ impl Source {
 /// run's blocks.
 enum Start {
     Engine(Box<Engine>),
-    /// The assembler, and the agent processes when they run over shared memory (launched
-    /// before anything else is built, so that their start-up overlaps this process's).
-    Agents(Box<(Assembler, Option<crate::shm_run::LaunchedAgents>)>),
+    /// The assembler (none when the recorder process reads the blocks), and the agent
+    /// processes when they run over shared memory (launched before anything else is built, so
+    /// that their start-up overlaps this process's).
+    Agents(Box<(Option<Assembler>, Option<crate::shm_run::LaunchedAgents>)>),
 }
 
 /// The engine of a single-process run: the exact law, or an approximate sweep.
@@ -1159,7 +1244,7 @@ fn run_inline(
 fn run_agents(
     prepared: Instant,
     config: &RunConfig,
-    mut assembler: Assembler,
+    mut assembler: Option<Assembler>,
     launched: Option<crate::shm_run::LaunchedAgents>,
     agents: usize,
     transport: TransportKind,
@@ -1241,7 +1326,7 @@ fn run_agents(
             let r = drive(
                 &mut link,
                 opts,
-                Some(&mut assembler),
+                assembler.as_mut(),
                 &mut source,
                 &mut sink,
                 &stop_fn,
@@ -1252,7 +1337,7 @@ fn run_agents(
         _ => crate::shm_run::drive_shm(
             launched.context("shared-memory agents were not launched")?,
             opts,
-            &mut assembler,
+            assembler.as_mut(),
             &mut source,
             &mut sink,
             &stop_fn,
@@ -1285,6 +1370,62 @@ fn run_agents(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use swarm_agents::{Law, LeaderSpec, Motion, Scenario};
+
+    /// The lattice at rest is `C(0)` bit for bit as a fresh assembler and a fresh engine give
+    /// it: positions, ghosts and the first checkpoint, with one set and with two.
+    #[test]
+    fn at_rest_is_the_fresh_assemblers_and_engines_first_record() {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let ghost_bits = |g: Vec<(i64, i64, f64, f64)>| {
+            g.into_iter()
+                .map(|(i, j, x, y)| (i, j, x.to_bits(), y.to_bits()))
+                .collect::<Vec<_>>()
+        };
+        let state_bits = |s: swarm_agents::EngineState| {
+            let fields: Vec<_> = s.fields.iter().map(|(x, y)| (bits(x), bits(y))).collect();
+            (s.step, fields, s.leader_displacements)
+        };
+        for law in [Law::FNI, Law::MI] {
+            for sets in [vec![(6u32, 0u32)], vec![(6, 0), (0, 6)]] {
+                let leaders = sets
+                    .iter()
+                    .map(|&c| LeaderSpec {
+                        cells: vec![c],
+                        motion: Motion::uniform(0.01, [1.0, -1.0], None).unwrap(),
+                    })
+                    .collect();
+                let scenario = Scenario {
+                    size: 7,
+                    law,
+                    leaders,
+                };
+                let rest = AtRest {
+                    grid: Grid::new(7, law.depth()).unwrap(),
+                    sets: sets.len(),
+                };
+                let asm = Assembler::new(&scenario, 2).unwrap();
+                let engine = Engine::new(&scenario).unwrap();
+                let others: [&dyn Initial; 2] = [&asm, &engine];
+                for other in others {
+                    let (mut a, mut b) = (vec![1.0; 98], vec![2.0; 98]);
+                    rest.write_positions(&mut a);
+                    other.write_positions(&mut b);
+                    assert_eq!(bits(&a), bits(&b), "{law:?}, {sets:?}: positions");
+                    assert_eq!(
+                        ghost_bits(rest.ghost_positions()),
+                        ghost_bits(other.ghost_positions()),
+                        "{law:?}, {sets:?}: ghosts"
+                    );
+                    assert_eq!(
+                        state_bits(rest.state()),
+                        state_bits(other.state()),
+                        "{law:?}, {sets:?}: state"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn samples_hold_everything_below_the_cap() {

@@ -108,7 +108,7 @@ pub fn launch_shm(
 pub fn drive_shm(
     mut launched: LaunchedAgents,
     opts: DriveOptions,
-    assembler: &mut Assembler,
+    assembler: Option<&mut Assembler>,
     source: &mut StepSource<'_>,
     sink: &mut StepSink<'_>,
     stop: &dyn Fn() -> bool,
@@ -118,7 +118,7 @@ pub fn drive_shm(
         .take()
         .expect("launched agents are driven once");
     link.wait_ready().context("starting the agents")?;
-    let result = drive(&mut link, opts, Some(assembler), source, sink, stop);
+    let result = drive(&mut link, opts, assembler, source, sink, stop);
     let _ = link.shutdown(Duration::from_secs(2));
     Ok(result)
 }

@@ -286,6 +286,10 @@ pub fn quantise(q: f64, values: &mut [f64]) {
 pub struct RecorderProcess {
     child: Option<Child>,
     _node: Node<Svc>,
+    /// The two services whose port counts tell that the recorder has attached.
+    rec: RecService,
+    ack: AckService,
+    attached: bool,
     publisher: Publisher<Svc, [f64], RecHeader>,
     acks: Subscriber<Svc, RecAck, ()>,
     wake_rec: Notifier<Svc>,
@@ -313,6 +317,15 @@ impl std::fmt::Debug for RecorderProcess {
 impl RecorderProcess {
     /// Creates the services, starts the recorder and waits until it is attached.
     pub fn spawn(opts: &RecorderOptions) -> Result<RecorderProcess, RecordError> {
+        let mut me = RecorderProcess::start(opts)?;
+        me.attach()?;
+        Ok(me)
+    }
+
+    /// Creates the services and starts the recorder, without waiting for it: the caller can
+    /// do its own start-up meanwhile, then [`RecorderProcess::attach`] (every other call
+    /// attaches first).
+    pub fn start(opts: &RecorderOptions) -> Result<RecorderProcess, RecordError> {
         set_log_level(LogLevel::Error);
         let node = NodeBuilder::new()
             .create::<Svc>()
@@ -401,9 +414,12 @@ impl RecorderProcess {
         let child = cmd
             .spawn()
             .map_err(|e| fail(format!("starting {}", opts.exe.display()), e))?;
-        let mut me = RecorderProcess {
+        Ok(RecorderProcess {
             child: Some(child),
             _node: node,
+            rec,
+            ack,
+            attached: false,
             publisher,
             acks,
             wake_rec,
@@ -415,12 +431,20 @@ impl RecorderProcess {
             header_file,
             reads_blocks: opts.blocks.is_some(),
             backpressure: Duration::ZERO,
-        };
+        })
+    }
+
+    /// Waits until the recorder started by [`RecorderProcess::start`] is attached (at once if
+    /// it already is).
+    pub fn attach(&mut self) -> Result<(), RecordError> {
+        if self.attached {
+            return Ok(());
+        }
         let started = Instant::now();
         loop {
-            me.check_alive()?;
-            let subscribers = rec.dynamic_config().number_of_subscribers();
-            let publishers = ack.dynamic_config().number_of_publishers();
+            self.check_alive()?;
+            let subscribers = self.rec.dynamic_config().number_of_subscribers();
+            let publishers = self.ack.dynamic_config().number_of_publishers();
             if subscribers == 1 && publishers == 1 {
                 break;
             }
@@ -432,16 +456,17 @@ impl RecorderProcess {
                     ),
                 ));
             }
-            std::thread::sleep(Duration::from_millis(2));
+            std::thread::sleep(Duration::from_millis(1));
         }
         use iceoryx2::port::update_connections::UpdateConnections;
-        me.publisher
+        self.publisher
             .update_connections()
             .map_err(|e| fail("connecting to the recorder", e))?;
-        me.acks
+        self.acks
             .update_connections()
             .map_err(|e| fail("connecting to the recorder", e))?;
-        Ok(me)
+        self.attached = true;
+        Ok(())
     }
 
     fn check_alive(&mut self) -> Result<(), RecordError> {
@@ -506,6 +531,7 @@ impl RecorderProcess {
         fill: &mut dyn FnMut(&mut [f64]),
         parts: &[&[f64]],
     ) -> Result<(), RecordError> {
+        self.attach()?;
         self.check_alive()?;
         // At most REC_DEPTH steps in flight: the REC_DEPTH-th last step ended must be written.
         if header.kind != kind::FINISH && self.ended.len() == REC_DEPTH as usize {
@@ -768,21 +794,13 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
     })?;
     let parent = std::os::unix::process::parent_id();
     // The block subscriptions first: the coordinator's handshake with this process ends
-    // only after they exist, and the agents' own handshake waits for them.
-    let mut blocks = match &args.blocks {
-        Some(b) => {
-            let scenario = read_scenario_file(&b.scenario_file)
-                .map_err(|e| fail("reading the agents' scenario", e))?;
-            let assembler = Assembler::new(&scenario, b.reader.agents)
-                .map_err(|e| fail("partitioning the agents' scenario", e))?;
-            let reader = BlockReader::open(&b.reader)
-                .map_err(|e| fail("subscribing to the agents' blocks", e))?;
-            Some(Blocks {
-                reader,
-                assembler,
-                quantum: b.quantum,
-            })
-        }
+    // only after they exist, and the agents' own handshake waits for them. The assembler is
+    // built after the handshake (below), while the coordinator goes on starting up.
+    let block_reader = match &args.blocks {
+        Some(b) => Some(
+            BlockReader::open(&b.reader)
+                .map_err(|e| fail("subscribing to the agents' blocks", e))?,
+        ),
         None => None,
     };
     let node = NodeBuilder::new()
@@ -812,6 +830,20 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         .notifier_builder()
         .create()
         .map_err(|e| fail("notifying the coordinator", e))?;
+    let mut blocks = match (&args.blocks, block_reader) {
+        (Some(b), Some(reader)) => {
+            let scenario = read_scenario_file(&b.scenario_file)
+                .map_err(|e| fail("reading the agents' scenario", e))?;
+            let assembler = Assembler::new(&scenario, b.reader.agents)
+                .map_err(|e| fail("partitioning the agents' scenario", e))?;
+            Some(Blocks {
+                reader,
+                assembler,
+                quantum: b.quantum,
+            })
+        }
+        _ => None,
+    };
     let options = WriterOptions {
         compression: args.compression,
         compression_level: args.compression_level,
