@@ -146,6 +146,30 @@ fn bands_on_a_larger_lattice_with_eight_agents() {
     }
 }
 
+/// One leader set (two cells) on lattices of several tiles of the blocks' order, whole and
+/// partial, so that positions written straight from the blocks (checked inside `banded_run`)
+/// cross tiles.
+#[test]
+fn one_set_on_lattices_of_several_tiles() {
+    use swarm_agents::{Law, LeaderSpec, Motion};
+    for (law, size) in [(Law::FNI, 40), (Law::MI, 37), (Law::SNI, 25)] {
+        let l = size as u32 - 1;
+        let s = Scenario {
+            size,
+            law,
+            leaders: vec![LeaderSpec {
+                cells: vec![(l, 0), (l / 3, l / 2)],
+                motion: Motion::uniform(0.05, [1.0, -1.0], None).unwrap(),
+            }],
+        };
+        let want = engine_run(&s, 12);
+        for agents in [1, 2, 5] {
+            let got = banded_run(&s, agents, 12);
+            assert_identical(&s, agents, &want, &got).unwrap();
+        }
+    }
+}
+
 #[test]
 fn too_many_agents_is_a_clear_error() {
     use swarm_agents::{Law, LeaderSpec, Motion};
