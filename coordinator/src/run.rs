@@ -884,9 +884,9 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
             let opts = recorder_options(path, 0, blocks)?;
             early_recorder = Some((start_recorder(&opts)?, opts));
         }
-        // A recorder that reads the blocks assembles them itself: this process then needs
-        // no assembler, and `C(0)` is the lattice at rest.
-        let assembler = if recorder_reads_blocks {
+        // An unrecorded run collects nothing, and a recorder that reads the blocks assembles
+        // them itself: this process then needs no assembler (`C(0)` is the lattice at rest).
+        let assembler = if out.is_none() || recorder_reads_blocks {
             None
         } else {
             Some(Assembler::new(scenario, agents)?)
