@@ -1289,6 +1289,10 @@ pub struct BlockReaderOptions {
     pub lag: usize,
 }
 
+/// How long [`BlockReader::open`] waits for the agents' block publishers (agents start in
+/// tens of milliseconds; a start-up this slow is a failure).
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+
 /// An outside process's subscriptions to every agent's block service: how the recorder
 /// assembles configurations itself, with no copy through the coordinator.
 ///
@@ -1333,6 +1337,28 @@ impl BlockReader {
             let svc = slice_service(&node, &name, s, 2, depth, false)?;
             subs.push(slice_subscriber(&svc, depth, &name)?);
             services.push(svc);
+        }
+        // Connect to every agent's block publisher while it is alive: a block is read from its
+        // publisher's shared memory, which a subscriber maps when it connects, and an agent
+        // that has exited leaves nothing to map. Without this, a reader that had not yet
+        // received anything when the agents finished (a recorded run of one step) lost the
+        // last step. An agent creates its publisher before its own handshake, which waits for
+        // these subscribers, so both waits end.
+        let started = Instant::now();
+        for (k, (svc, sub)) in services.iter().zip(&subs).enumerate() {
+            while svc.dynamic_config().number_of_publishers() == 0 {
+                if started.elapsed() > CONNECT_TIMEOUT {
+                    return Err(LinkError::PeerLost {
+                        peer: format!("agent {k}"),
+                        what: "its block publisher".into(),
+                        waited: started.elapsed(),
+                    });
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            use iceoryx2::port::update_connections::UpdateConnections;
+            sub.update_connections()
+                .map_err(|e| err(format!("connecting to the block of agent {k}"), e))?;
         }
         Ok(BlockReader {
             subs,

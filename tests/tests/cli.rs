@@ -233,6 +233,32 @@ motion = { kind = "uniform", speed = 0.05, direction = [1.0, -1.0] }
     }
 }
 
+/// A recorded shm run of a single step on a large lattice: the agents are done and gone
+/// before the recorder (still building its side) takes their first block, which it must still
+/// be able to read (it once waited 10 s and lost the step).
+#[test]
+fn a_recorded_shm_run_of_one_step_records_the_step() {
+    let scene = r#"
+name = "One step"
+size = 1024
+law = "fni"
+steps = 1
+
+[[leaders]]
+cells = [[1023, 0]]
+motion = { kind = "uniform", speed = 0.01, direction = [1.0, -1.0] }
+"#;
+    let dir = Scratch::new("one-step");
+    let (_, log, _) = run_agents(&dir, scene, "2", "shm");
+    let verify = swarm(&["verify", log.to_str().unwrap()]);
+    assert!(
+        verify.status.success() && text(&verify.stdout).contains("verified 2 steps"),
+        "{}{}",
+        text(&verify.stdout),
+        text(&verify.stderr)
+    );
+}
+
 #[test]
 fn verify_accepts_a_faithful_log_and_names_the_first_difference_in_a_tampered_one() {
     let dir = Scratch::new("verify");
