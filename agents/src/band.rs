@@ -424,7 +424,7 @@ impl Assembler {
                 (0..agents)
                     .map(|a| {
                         let rm = row_major(&grid, rings, bounds[a], bounds[a + 1]);
-                        stretches(&rm, &tile_order(&rm, n, tile), n)
+                        stretches(&rm, &tile_order(&rm, n, tile))
                     })
                     .collect()
             })
@@ -733,8 +733,7 @@ pub fn tile_order(row_major: &[u32], n: usize, tile: usize) -> Vec<u32> {
 /// goes to row-major index `row_major[order[p]]`: consecutive cells of the block equally spaced
 /// in the fields (a row segment, step 1; a column segment within a tile, step `n`) make one
 /// stretch.
-fn stretches(row_major: &[u32], order: &[u32], n: usize) -> Vec<Stretch> {
-    debug_assert!(n >= 1);
+fn stretches(row_major: &[u32], order: &[u32]) -> Vec<Stretch> {
     let mut out: Vec<Stretch> = Vec::new();
     for (p, &k) in order.iter().enumerate() {
         let q = row_major[k as usize];
@@ -782,7 +781,7 @@ mod tests {
                 assert!(a < b || (a == b && w[0] < w[1]), "tile order (tile {tile})");
             }
             let mut seen = vec![None; row_major.len()];
-            for s in stretches(row_major, &order, n) {
+            for s in stretches(row_major, &order) {
                 assert!(s.len >= 1 && s.step >= 1);
                 for t in 0..s.len {
                     let p = (s.src + t) as usize;

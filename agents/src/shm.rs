@@ -1290,8 +1290,8 @@ pub struct BlockReaderOptions {
 }
 
 /// How long [`BlockReader::open`] waits for the agents' block publishers (agents start in
-/// tens of milliseconds; a start-up this slow is a failure).
-const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+/// tens of milliseconds; a start-up this slow is a failure, as for [`HANDSHAKE_TIMEOUT`]).
+const CONNECT_TIMEOUT: Duration = HANDSHAKE_TIMEOUT;
 
 /// An outside process's subscriptions to every agent's block service: how the recorder
 /// assembles configurations itself, with no copy through the coordinator.
@@ -1299,7 +1299,7 @@ const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// Opened after the coordinator's [`ShmCoordinator::launch`] (with
 /// [`ShmOptions::outside_reader_lag`]) and before its [`ShmCoordinator::wait_ready`]: the
 /// agents' start-up handshake waits for these subscribers, so no block is sent before they
-/// are attached. The reader takes step `m`'s blocks once the coordinator has seen every agent
+/// are attached; and opening waits for the agents' block publishers and connects to them. The reader takes step `m`'s blocks once the coordinator has seen every agent
 /// complete `m` (an agent publishes its block before it reports), so they are already there;
 /// it must take every step's blocks, in order.
 pub struct BlockReader {

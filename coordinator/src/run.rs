@@ -485,9 +485,8 @@ impl Recording {
         Ok(rec)
     }
 
-    /// Starts a `swarm-recorder` process for the log and hands it `C(0)`.
-    /// Records through a recorder process started with
-    /// [`swarm_recorder::process::RecorderProcess::start`] (attaching to it first).
+    /// Records through a `swarm-recorder` process started with
+    /// [`swarm_recorder::process::RecorderProcess::start`]: attaches to it and hands it `C(0)`.
     pub fn with_process(
         mut process: swarm_recorder::process::RecorderProcess,
         opts: &swarm_recorder::process::RecorderOptions,
@@ -845,8 +844,9 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
     // A recorder process started while this process builds its side of an agents run.
     let mut early_recorder = None;
     // A single-process run builds its engine (the reference path's when an approximate sweep
-    // replaces it: only C(0) and the ring counts are taken from it); an agents run builds the
-    // assembler of their blocks, which also gives C(0), the first record.
+    // replaces it: only C(0) and the ring counts are taken from it); an agents run whose
+    // blocks this process collects builds their assembler, which also gives C(0), the first
+    // record.
     let start = if transport == TransportKind::Inline {
         let path = if config.approx.needs_approx_engine() {
             SweepPath::Reference

@@ -315,13 +315,6 @@ impl std::fmt::Debug for RecorderProcess {
 }
 
 impl RecorderProcess {
-    /// Creates the services, starts the recorder and waits until it is attached.
-    pub fn spawn(opts: &RecorderOptions) -> Result<RecorderProcess, RecordError> {
-        let mut me = RecorderProcess::start(opts)?;
-        me.attach()?;
-        Ok(me)
-    }
-
     /// Creates the services and starts the recorder, without waiting for it: the caller can
     /// do its own start-up meanwhile, then [`RecorderProcess::attach`] (every other call
     /// attaches first).
@@ -449,10 +442,17 @@ impl RecorderProcess {
                 break;
             }
             if started.elapsed() > HANDSHAKE {
+                // A recorder that reads blocks attaches only once every agent has created its
+                // block publisher (`BlockReader::open`).
+                let agents = if self.reads_blocks {
+                    "; it waits for every agent's block publisher first, so an agent that did not start shows here"
+                } else {
+                    ""
+                };
                 return Err(fail(
                     "starting the recorder",
                     format!(
-                        "not attached after {HANDSHAKE:?} ({subscribers} subscriber, {publishers} publisher)"
+                        "not attached after {HANDSHAKE:?} ({subscribers} subscriber, {publishers} publisher{agents})"
                     ),
                 ));
             }

@@ -359,13 +359,6 @@ impl RingField {
 #[derive(Debug, Clone)]
 pub struct Gather(Vec<u32>);
 
-impl Gather {
-    /// Heap bytes held.
-    pub fn bytes(&self) -> usize {
-        4 * self.0.len()
-    }
-}
-
 /// Eight `f64`s on a 64-byte boundary: the storage unit of fields and scratch, so that the
 /// kernel's vectors of 4 cells are whole cache lines.
 #[derive(Debug, Clone, Copy)]
