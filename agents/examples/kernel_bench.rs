@@ -73,7 +73,7 @@ fn parse() -> Result<Options, String> {
             "--isas" => {
                 let v = value()?;
                 o.isas = if v == "all" {
-                    [Isa::Avx512, Isa::Avx2, Isa::Portable]
+                    VARIANTS
                         .into_iter()
                         .filter(|&i| i.available() && i != Isa::detect())
                         .collect()
@@ -89,16 +89,14 @@ fn parse() -> Result<Options, String> {
     Ok(o)
 }
 
+/// Every kernel variant `--isas` names.
+const VARIANTS: [Isa; 3] = [Isa::Avx512, Isa::Avx2, Isa::Portable];
+
 fn isa(name: &str) -> Result<Isa, String> {
-    let isa = match name {
-        "avx512" => Isa::Avx512,
-        "avx2" => Isa::Avx2,
-        "portable" => Isa::Portable,
-        _ => {
-            return Err(format!(
-                "--isas: unknown kernel {name} (avx512, avx2, portable)"
-            ));
-        }
+    let Some(isa) = VARIANTS.into_iter().find(|&i| isa_name(i) == name) else {
+        return Err(format!(
+            "--isas: unknown kernel {name} (avx512, avx2, portable)"
+        ));
     };
     if !isa.available() {
         return Err(format!("--isas: this CPU does not run {name}"));

@@ -205,8 +205,8 @@ unsafe fn portable<const F: usize, const S: usize>(
 /// were the bottleneck once loads were shared. Only where that was measured to pay, though
 /// ([`fma_adds_pay`]): on Intel a multiply-add with a subnormal operand takes a microcode
 /// assist, and a large lattice has a band of subnormal displacements where the perturbation
-/// dies out. Each lane adds its slots in the portable order
-/// and multiplies and adds separately for the combination, so the bits are the reference's.
+/// dies out. Each lane adds its slots in the portable order and multiplies and adds
+/// separately for the combination, so the bits are the reference's.
 /// The portable kernel compiled for AVX2 was 7x slower for MI on AMD Zen 3 (measured with
 /// `scripts/bench-kernel`).
 #[cfg(target_arch = "x86_64")]
