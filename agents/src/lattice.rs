@@ -119,33 +119,15 @@ impl Rings {
     /// The rings of `set` (non-empty, all cells inside the grid, no repeats).
     pub fn new(grid: &Grid, set: &[Cell]) -> Result<Rings, ModelError> {
         let n = grid.size();
-        if set.is_empty() {
-            return Err(ModelError::EmptyLeaderSet);
-        }
-        let mut ring_of = vec![FAR; n * n];
-        for &(i, j) in set {
-            let (i, j) = (i as usize, j as usize);
-            if i >= n || j >= n {
-                return Err(ModelError::CellOutside {
-                    i: i as u64,
-                    j: j as u64,
-                    size: n,
-                });
-            }
-            let k = j * n + i;
-            if ring_of[k] == 0 {
-                return Err(ModelError::RepeatedCell {
-                    i: i as u64,
-                    j: j as u64,
-                });
-            }
-            ring_of[k] = 0;
-        }
-        chessboard_transform(&mut ring_of, n);
+        let ring_of = distances(grid, set)?;
         let rings = *ring_of.iter().max().expect("non-empty") as usize;
+        // A counting sort, run by run: along a row, cells of one ring come in runs (a ring's
+        // horizontal segment) or one by one (its vertical sides, each cell a different ring).
+        // Cell by cell, a run is a chain of increments of one counter through memory, each
+        // waiting for the last store.
         let mut counts = vec![0usize; rings + 2];
-        for &r in &ring_of {
-            counts[r as usize + 1] += 1;
+        for row in ring_of.chunks_exact(n) {
+            for_runs(row, |r, from, to| counts[r + 1] += to - from);
         }
         for r in 1..counts.len() {
             counts[r] += counts[r - 1];
@@ -155,17 +137,37 @@ impl Rings {
         let mut order = vec![0u32; n * n];
         for (j, row) in ring_of.chunks_exact(n).enumerate() {
             let first = grid.index(0, j as isize) as u32;
-            for (i, &r) in row.iter().enumerate() {
-                let r = r as usize;
-                order[fill[r]] = first + i as u32;
-                fill[r] += 1;
-            }
+            for_runs(row, |r, from, to| {
+                let at = fill[r];
+                for (o, p) in order[at..at + to - from]
+                    .iter_mut()
+                    .zip(first + from as u32..)
+                {
+                    *o = p;
+                }
+                fill[r] = at + to - from;
+            });
         }
         Ok(Rings {
             order,
             starts,
             ring_of,
         })
+    }
+
+    /// The largest ring of `set`, as [`Rings::max_ring`] of its rings, without building them:
+    /// at once for a single cell (its distance to the farthest corner), by the distance
+    /// transform alone otherwise.
+    pub fn max_ring_of(grid: &Grid, set: &[Cell]) -> Result<usize, ModelError> {
+        let n = grid.size();
+        if let &[(i, j)] = set
+            && (i as usize) < n
+            && (j as usize) < n
+        {
+            let (i, j) = (i as usize, j as usize);
+            return Ok(i.max(n - 1 - i).max(j).max(n - 1 - j));
+        }
+        Ok(*distances(grid, set)?.iter().max().expect("non-empty") as usize)
     }
 
     /// The largest ring `R`.
@@ -200,6 +202,51 @@ impl Rings {
             .map(|w| w[1] - w[0])
             .max()
             .unwrap_or(0)
+    }
+}
+
+/// Every true cell's Chebyshev distance to the nearest cell of `set` (non-empty, all cells
+/// inside the grid, no repeats), row-major by `j`.
+fn distances(grid: &Grid, set: &[Cell]) -> Result<Vec<u32>, ModelError> {
+    let n = grid.size();
+    if set.is_empty() {
+        return Err(ModelError::EmptyLeaderSet);
+    }
+    let mut d = vec![FAR; n * n];
+    for &(i, j) in set {
+        let (i, j) = (i as usize, j as usize);
+        if i >= n || j >= n {
+            return Err(ModelError::CellOutside {
+                i: i as u64,
+                j: j as u64,
+                size: n,
+            });
+        }
+        let k = j * n + i;
+        if d[k] == 0 {
+            return Err(ModelError::RepeatedCell {
+                i: i as u64,
+                j: j as u64,
+            });
+        }
+        d[k] = 0;
+    }
+    chessboard_transform(&mut d, n);
+    Ok(d)
+}
+
+/// Calls `f(value, from, to)` for every maximal run `row[from..to]` of one value, in order.
+#[inline]
+fn for_runs(row: &[u32], mut f: impl FnMut(usize, usize, usize)) {
+    let mut from = 0;
+    while from < row.len() {
+        let v = row[from];
+        let mut to = from + 1;
+        while to < row.len() && row[to] == v {
+            to += 1;
+        }
+        f(v as usize, from, to);
+        from = to;
     }
 }
 
@@ -328,6 +375,11 @@ mod tests {
                 // Every ring lists its cells once, row-major, and nothing else.
                 let max = *want.iter().max().unwrap() as usize;
                 assert_eq!(rings.max_ring(), max);
+                assert_eq!(
+                    Rings::max_ring_of(&g, &set).unwrap(),
+                    max,
+                    "n {n}, set {set:?}"
+                );
                 for r in 0..=max {
                     let expect: Vec<u32> = (0..n * n)
                         .filter(|&k| want[k] as usize == r)
@@ -358,6 +410,13 @@ mod tests {
             Rings::new(&g, &[(1, 2), (1, 2)]),
             Err(ModelError::RepeatedCell { i: 1, j: 2 })
         ));
+        for bad in [&[][..], &[(4, 0)], &[(0, 4)], &[(1, 2), (1, 2)]] {
+            assert_eq!(
+                Rings::max_ring_of(&g, bad).unwrap_err().to_string(),
+                Rings::new(&g, bad).unwrap_err().to_string(),
+                "{bad:?}"
+            );
+        }
     }
 
     #[test]

@@ -258,8 +258,8 @@ pub fn max_agents(scenario: &Scenario) -> usize {
     scenario
         .leaders
         .iter()
-        .filter_map(|l| Rings::new(&grid, &l.cells).ok())
-        .map(|r| (r.max_ring() + 1) / depth)
+        .filter_map(|l| Rings::max_ring_of(&grid, &l.cells).ok())
+        .map(|r| (r + 1) / depth)
         .min()
         .unwrap_or(1)
         .max(1)

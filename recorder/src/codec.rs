@@ -85,14 +85,87 @@ fn timestamp(log_time_ns: u64) -> Option<Timestamp> {
     Some(Timestamp::new(sec, (log_time_ns % 1_000_000_000) as u32))
 }
 
+/// Bytes kept free in front of a [`PositionsBuffer`]'s values for the message head (the cloud
+/// without its data, then the data field's key and length): a head is about 70 bytes plus the
+/// frame id.
+const HEAD_ROOM: usize = 512;
+
+/// A configuration's interleaved `x, y` positions in a buffer that becomes its encoded
+/// `foxglove.PointCloud` in place: the values sit behind room for the message head, which the
+/// writer puts in front of them ([`crate::LogWriter::write_configuration_buffer`]), so the
+/// positions are never copied to be encoded. The values are aligned `f64`s. Reuse a buffer
+/// from step to step: a 1024 x 1024 configuration is 16 MiB, and allocating (and faulting in)
+/// that per step would cost more than filling it.
+#[derive(Debug, Default)]
+pub struct PositionsBuffer {
+    words: Vec<f64>,
+    len: usize,
+}
+
+impl PositionsBuffer {
+    /// An empty buffer (it grows at its first [`PositionsBuffer::values_mut`]).
+    pub fn new() -> PositionsBuffer {
+        PositionsBuffer::default()
+    }
+
+    /// `len` values to be written: the buffer now holds that many, with whatever they held
+    /// before (zeros when they are new).
+    pub fn values_mut(&mut self, len: usize) -> &mut [f64] {
+        self.words.resize(HEAD_ROOM / 8 + len, 0.0);
+        self.len = len;
+        &mut self.words[HEAD_ROOM / 8..]
+    }
+
+    /// The values held.
+    pub fn values(&self) -> &[f64] {
+        &self.words[HEAD_ROOM / 8..HEAD_ROOM / 8 + self.len]
+    }
+
+    /// Number of values held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether it holds no values.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The encoded message: `head` (which must fit the head room) placed right before the
+    /// values. On a big-endian machine the values are turned little-endian in place, so the
+    /// buffer's values are spent.
+    fn message(&mut self, head: &[u8]) -> Result<&[u8], String> {
+        if head.len() > HEAD_ROOM {
+            return Err(format!(
+                "the message head takes {} bytes, more than the {HEAD_ROOM} kept for it",
+                head.len()
+            ));
+        }
+        let end = HEAD_ROOM / 8 + self.len;
+        if cfg!(target_endian = "big") {
+            for v in &mut self.words[HEAD_ROOM / 8..end] {
+                *v = f64::from_bits(v.to_bits().to_le());
+            }
+        }
+        // SAFETY: any initialised `f64`s are valid bytes; the view borrows `self.words` for as
+        // long as the returned slice lives and covers its first `end` values.
+        let bytes: &mut [u8] = unsafe {
+            std::slice::from_raw_parts_mut(self.words.as_mut_ptr().cast::<u8>(), end * 8)
+        };
+        let start = HEAD_ROOM - head.len();
+        bytes[start..HEAD_ROOM].copy_from_slice(head);
+        Ok(&bytes[start..])
+    }
+}
+
 /// Encodes point clouds into reused buffers: a 1024 x 1024 configuration is 16 MiB, and
 /// allocating that twice per step would cost more than the copy itself.
 #[derive(Debug, Default)]
 pub(crate) struct CloudEncoder {
     data: Vec<u8>,
     out: Vec<u8>,
-    /// The encoded position cloud, placed so that its data starts on an 8-byte boundary.
-    words: Vec<f64>,
+    /// The position cloud of [`CloudEncoder::positions_with`].
+    positions: PositionsBuffer,
 }
 
 /// Protobuf key of `PointCloud.data` (field 6, length-delimited).
@@ -113,9 +186,6 @@ impl CloudEncoder {
 
     /// A `PointCloud` of `len` interleaved `x, y` positions written by `fill` straight into
     /// the encoded message: no copy of the positions is made.
-    ///
-    /// The message is the cloud without its data (which protobuf leaves out when empty), then
-    /// the data field appended by hand, placed so that the values are aligned `f64`s.
     pub(crate) fn positions_with(
         &mut self,
         log_time_ns: u64,
@@ -123,6 +193,31 @@ impl CloudEncoder {
         len: usize,
         fill: &mut dyn FnMut(&mut [f64]),
     ) -> Result<&[u8], String> {
+        fill(self.positions.values_mut(len));
+        self.position_head(log_time_ns, frame_id, len)?;
+        self.positions.message(&self.out)
+    }
+
+    /// The `PointCloud` of the positions in `buf`, encoded in place ([`PositionsBuffer`]).
+    pub(crate) fn positions_in<'b>(
+        &mut self,
+        log_time_ns: u64,
+        frame_id: &str,
+        buf: &'b mut PositionsBuffer,
+    ) -> Result<&'b [u8], String> {
+        self.position_head(log_time_ns, frame_id, buf.len())?;
+        buf.message(&self.out)
+    }
+
+    /// Leaves in `self.out` the head of a position cloud of `len` values: the message is the
+    /// cloud without its data (which protobuf leaves out when empty), then the data field's
+    /// key and length, by hand, so that the values can follow without being copied.
+    fn position_head(
+        &mut self,
+        log_time_ns: u64,
+        frame_id: &str,
+        len: usize,
+    ) -> Result<(), String> {
         self.encode(
             log_time_ns,
             frame_id,
@@ -138,25 +233,7 @@ impl CloudEncoder {
             n >>= 7;
         }
         head.push(n as u8);
-        let pad = (8 - head.len() % 8) % 8;
-        let first = (pad + head.len()) / 8;
-        self.words.resize(first + len, 0.0);
-        fill(&mut self.words[first..]);
-        if cfg!(target_endian = "big") {
-            for v in &mut self.words[first..] {
-                *v = f64::from_bits(v.to_bits().to_le());
-            }
-        }
-        // SAFETY: any initialised `f64`s are valid bytes; the view borrows `self.words` for
-        // as long as the returned slice lives and covers exactly its allocation's values.
-        let bytes: &mut [u8] = unsafe {
-            std::slice::from_raw_parts_mut(
-                self.words.as_mut_ptr().cast::<u8>(),
-                self.words.len() * 8,
-            )
-        };
-        bytes[pad..pad + head.len()].copy_from_slice(head);
-        Ok(&bytes[pad..])
+        Ok(())
     }
 
     /// A `PointCloud` of ghosts `(i, j, x, y)`.
@@ -431,6 +508,14 @@ mod tests {
                     .unwrap()
                     .to_vec();
                 assert_eq!(got, expected, "len {len}, frame {frame}");
+                // The same message encoded in a buffer of the caller's, reused: first with
+                // more values (so stale ones lie beyond the end), then with these.
+                let mut buf = PositionsBuffer::new();
+                buf.values_mut(len + 3).fill(7.5);
+                buf.values_mut(len).copy_from_slice(&positions);
+                assert_eq!(buf.values(), &positions[..]);
+                let got = enc.positions_in(17_000_000_042, frame, &mut buf).unwrap();
+                assert_eq!(got, &expected[..], "in a buffer: len {len}, frame {frame}");
                 // The encoder is reused: a second, shorter message is not polluted.
                 let got = enc
                     .positions(17_000_000_042, frame, &positions[..2])
@@ -440,6 +525,17 @@ mod tests {
                 assert_eq!(back, positions[..2]);
             }
         }
+    }
+
+    #[test]
+    fn a_head_that_does_not_fit_its_room_is_an_error() {
+        let mut buf = PositionsBuffer::new();
+        buf.values_mut(4).fill(1.0);
+        let frame = "f".repeat(HEAD_ROOM);
+        let err = CloudEncoder::default()
+            .positions_in(0, &frame, &mut buf)
+            .unwrap_err();
+        assert!(err.contains("more than the 512 kept"), "{err}");
     }
 
     #[test]

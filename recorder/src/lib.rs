@@ -107,7 +107,7 @@ pub mod process;
 mod reader;
 mod writer;
 
-pub use codec::{STATE_ENCODING, StepInfo, write_configuration_csv};
+pub use codec::{PositionsBuffer, STATE_ENCODING, StepInfo, write_configuration_csv};
 pub use error::RecordError;
 pub use header::{FORMAT, HEADER_METADATA, LogHeader, SCENE_ATTACHMENT, SCENE_MEDIA_TYPE};
 pub use reader::{ChannelInfo, LogInfo, LogMessage, LogReader};

@@ -31,12 +31,21 @@
 //! coordinator's window, so a recorder that falls behind holds back the coordinator (the
 //! back-pressure above), never an agent mid-step.
 //!
+//! **Two threads.** The recorder's main thread takes the messages (and blocks) and assembles
+//! each configuration into a [`PositionsBuffer`]; a writer thread owns the [`LogWriter`], writes
+//! everything in the order it came, and sends the acknowledgements. Two buffers alternate, so
+//! the next step is assembled while the last one is compressed, and an agent's block is held
+//! only while it is copied.
+//!
 //! **Failures.** The coordinator knows its child: a recorder that dies is noticed at the next
 //! wait (`Child::try_wait`), and the run stops with the log as the recorder left it (every
 //! complete chunk readable). The recorder watches its parent: a coordinator that dies leaves
 //! the log unfinished but readable, and the recorder exits.
 
-use crate::{Compression, LogHeader, LogWriter, RecordError, StepInfo, WriterOptions};
+use crate::{
+    Compression, LogHeader, LogWriter, PositionsBuffer, RecordError, StepInfo, WriterOptions,
+};
+use crossbeam::channel::{Receiver, Sender};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -135,16 +144,16 @@ struct Sizing {
     per_step: usize,
 }
 
-fn services(
+/// The services from the coordinator to the recorder: the messages and the recorder's wake-up.
+fn to_recorder(
     node: &Node<Svc>,
     prefix: &str,
     s: Sizing,
     create: bool,
-) -> Result<(RecService, AckService, Wake, Wake), RecordError> {
-    let name = |n: &str| ServiceName::new(n).map_err(|e| fail(format!("service name {n}"), e));
+) -> Result<(RecService, Wake), RecordError> {
     let rec = format!("{prefix}/rec");
     let b = node
-        .service_builder(&name(&rec)?)
+        .service_builder(&service_name(&rec)?)
         .publish_subscribe::<[f64]>()
         .user_header::<RecHeader>()
         .max_publishers(1)
@@ -158,9 +167,19 @@ fn services(
     } else {
         b.open().map_err(|e| fail(format!("opening {rec}"), e))?
     };
+    Ok((rec_svc, event(node, prefix, "wake", create)?))
+}
+
+/// The services from the recorder to the coordinator: the acknowledgements and the
+/// coordinator's wake-up.
+fn from_recorder(
+    node: &Node<Svc>,
+    prefix: &str,
+    create: bool,
+) -> Result<(AckService, Wake), RecordError> {
     let ack = format!("{prefix}/rec/ack");
     let b = node
-        .service_builder(&name(&ack)?)
+        .service_builder(&service_name(&ack)?)
         .publish_subscribe::<RecAck>()
         .max_publishers(1)
         .max_subscribers(1)
@@ -173,24 +192,26 @@ fn services(
     } else {
         b.open().map_err(|e| fail(format!("opening {ack}"), e))?
     };
-    let mut wakes = Vec::new();
-    for w in ["wake", "wake-coord"] {
-        let n = format!("{prefix}/rec/{w}");
-        let b = node
-            .service_builder(&name(&n)?)
-            .event()
-            .max_notifiers(1)
-            .max_listeners(1)
-            .max_nodes(4);
-        wakes.push(if create {
-            b.create().map_err(|e| fail(format!("creating {n}"), e))?
-        } else {
-            b.open().map_err(|e| fail(format!("opening {n}"), e))?
-        });
+    Ok((ack_svc, event(node, prefix, "wake-coord", create)?))
+}
+
+fn service_name(n: &str) -> Result<ServiceName, RecordError> {
+    ServiceName::new(n).map_err(|e| fail(format!("service name {n}"), e))
+}
+
+fn event(node: &Node<Svc>, prefix: &str, which: &str, create: bool) -> Result<Wake, RecordError> {
+    let n = format!("{prefix}/rec/{which}");
+    let b = node
+        .service_builder(&service_name(&n)?)
+        .event()
+        .max_notifiers(1)
+        .max_listeners(1)
+        .max_nodes(4);
+    if create {
+        b.create().map_err(|e| fail(format!("creating {n}"), e))
+    } else {
+        b.open().map_err(|e| fail(format!("opening {n}"), e))
     }
-    let to_coord = wakes.pop().expect("two");
-    let to_rec = wakes.pop().expect("two");
-    Ok((rec_svc, ack_svc, to_rec, to_coord))
 }
 
 fn wait(listener: &Listener<Svc>, timeout: Duration) -> Result<(), RecordError> {
@@ -326,7 +347,8 @@ impl RecorderProcess {
         let sizing = Sizing {
             per_step: 5 + opts.virtual_per_step,
         };
-        let (rec, ack, to_rec, to_coord) = services(&node, &opts.prefix, sizing, true)?;
+        let (rec, to_rec) = to_recorder(&node, &opts.prefix, sizing, true)?;
+        let (ack, to_coord) = from_recorder(&node, &opts.prefix, true)?;
         // The largest message: a configuration with its step information, or a state
         // checkpoint (every set's padded fields and displacement), whichever is longer; sized
         // up front, so the publisher never reallocates its segment during a run.
@@ -777,6 +799,12 @@ struct Blocks {
 const BLOCK_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// The recorder process's loop: receive, write, acknowledge, until `FINISH`.
+///
+/// Two threads. This one takes the coordinator's messages (and, in a run of agent processes,
+/// the agents' blocks), assembles each configuration into a [`PositionsBuffer`] and hands
+/// everything to a writer thread ([`WriterThread`]), which owns the log, writes in order and
+/// acknowledges each ended step. So the next step's assembly overlaps the compression of the
+/// last one, and the agents' blocks are given back as soon as they are copied.
 pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
     set_log_level(LogLevel::Error);
     let header: LogHeader = serde_json::from_slice(&std::fs::read(&args.header_file).map_err(
@@ -806,30 +834,25 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
     let node = NodeBuilder::new()
         .create::<Svc>()
         .map_err(|e| fail("creating the recorder node", e))?;
-    let (rec, ack, to_rec, to_coord) = services(
-        &node,
-        &args.prefix,
-        Sizing {
-            per_step: 5 + args.virtual_per_step,
-        },
-        false,
-    )?;
+    let per_step = 5 + args.virtual_per_step;
+    let (rec, to_rec) = to_recorder(&node, &args.prefix, Sizing { per_step }, false)?;
     let subscriber = rec
         .subscriber_builder()
         .create()
         .map_err(|e| fail("subscribing to the coordinator", e))?;
-    let acks = ack
-        .publisher_builder()
-        .create()
-        .map_err(|e| fail("publishing acks", e))?;
     let listener = to_rec
         .listener_builder()
         .create()
         .map_err(|e| fail("listening for the coordinator", e))?;
-    let notifier = to_coord
-        .notifier_builder()
-        .create()
-        .map_err(|e| fail("notifying the coordinator", e))?;
+    let options = WriterOptions {
+        compression: args.compression,
+        compression_level: args.compression_level,
+        compression_threads: args.compression_threads,
+        ..WriterOptions::default()
+    };
+    // The writer thread creates the acknowledgement publisher (the handshake's other half)
+    // and the log, while this thread builds the assembler.
+    let mut writer = WriterThread::start(&args.prefix, &args.out, &header, options, 2 * per_step)?;
     let mut blocks = match (&args.blocks, block_reader) {
         (Some(b), Some(reader)) => {
             let scenario = read_scenario_file(&b.scenario_file)
@@ -844,13 +867,7 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         }
         _ => None,
     };
-    let options = WriterOptions {
-        compression: args.compression,
-        compression_level: args.compression_level,
-        compression_threads: args.compression_threads,
-        ..WriterOptions::default()
-    };
-    let mut writer = LogWriter::create(&args.out, &header, &options)?;
+    writer.ready()?;
     let n = header.size as usize;
     let grid =
         Grid::new(n, header.depth as usize).map_err(|e| fail("the log header's lattice", e))?;
@@ -871,6 +888,7 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
             .receive()
             .map_err(|e| fail("receiving from the coordinator", e))?
         else {
+            writer.check()?;
             if std::os::unix::process::parent_id() != parent {
                 return Err(fail(
                     "the recorder",
@@ -892,8 +910,10 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         match h.kind {
             kind::CONFIG => {
                 let (pos, rest) = p.split_at(conf_len);
-                writer.write_configuration(h.step, pos)?;
-                writer.write_step_info(&read_info(h.step, rest, sets, h.agents as usize))?;
+                let mut buf = writer.buffer()?;
+                buf.values_mut(pos.len()).copy_from_slice(pos);
+                writer.send(Op::Configuration(h.step, buf))?;
+                writer.send(Op::Info(read_info(h.step, rest, sets, h.agents as usize)))?;
             }
             kind::BLOCKS => {
                 let Some(b) = blocks.as_mut() else {
@@ -912,6 +932,9 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                 // (one pass); the blocks are stored only when the checkpoint needs them.
                 let direct = b.assembler.sets() == 1 && !header.record_ghosts;
                 let (asm, quantum) = (&mut b.assembler, b.quantum);
+                // A free buffer before the blocks are taken: waiting for the writer never
+                // holds an agent's block.
+                let mut buf = writer.buffer()?;
                 b.reader
                     .take_all(h.step, BLOCK_TIMEOUT, |blocks| {
                         if !direct || checkpoint {
@@ -919,33 +942,36 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                                 asm.apply_block(a, block);
                             }
                         }
-                        let asm = &*asm;
-                        writer.write_configuration_with(h.step, conf_len, &mut |out| {
-                            if direct {
-                                for (a, block) in blocks.iter().enumerate() {
-                                    asm.write_block_positions(a, block, out);
-                                }
-                                asm.write_leader_positions(ds, out);
-                            } else {
-                                asm.write_positions(ds, out);
+                        let out = buf.values_mut(conf_len);
+                        if direct {
+                            for (a, block) in blocks.iter().enumerate() {
+                                asm.write_block_positions(a, block, out);
                             }
-                            if let Some(q) = quantum {
-                                quantise(q, out);
-                            }
-                        })
+                            asm.write_leader_positions(ds, out);
+                        } else {
+                            asm.write_positions(ds, out);
+                        }
+                        if let Some(q) = quantum {
+                            quantise(q, out);
+                        }
                     })
-                    .map_err(|e| fail(format!("step {}", h.step), e))??;
+                    .map_err(|e| fail(format!("step {}", h.step), e))?;
+                writer.send(Op::Configuration(h.step, buf))?;
                 let asm = &b.assembler;
-                writer.write_step_info(&info)?;
-                if header.record_ghosts {
+                let ghosts = header.record_ghosts.then(|| {
                     let mut g = asm.ghost_positions(ds);
                     if let Some(q) = quantum {
                         quantise_ghosts(q, &mut g);
                     }
-                    writer.write_ghosts(h.step, &g)?;
+                    g
+                });
+                let state = checkpoint.then(|| asm.state(h.step, ds));
+                writer.send(Op::Info(info))?;
+                if let Some(g) = ghosts {
+                    writer.send(Op::Ghosts(h.step, g))?;
                 }
-                if checkpoint {
-                    writer.write_state(&asm.state(h.step, ds))?;
+                if let Some(state) = state {
+                    writer.send(Op::State(state))?;
                 }
             }
             kind::GHOSTS => {
@@ -954,7 +980,7 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                     .zip(p.chunks_exact(2))
                     .map(|(&(i, j), c)| (i, j, c[0], c[1]))
                     .collect();
-                writer.write_ghosts(h.step, &g)?;
+                writer.send(Op::Ghosts(h.step, g))?;
             }
             kind::STATE => {
                 let ds = p[..2 * sets]
@@ -965,37 +991,25 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                     .chunks_exact(2 * padded)
                     .map(|f| (f[..padded].to_vec(), f[padded..].to_vec()))
                     .collect();
-                writer.write_state(&EngineState {
+                writer.send(Op::State(EngineState {
                     step: h.step,
                     fields,
                     leader_displacements: ds,
-                })?;
+                }))?;
             }
-            kind::VIRTUAL => writer.write_virtual(h.step, h.set, h.ring, p)?,
+            kind::VIRTUAL => writer.send(Op::Virtual {
+                step: h.step,
+                set: h.set,
+                ring: h.ring,
+                positions: p.to_vec(),
+            })?,
             kind::END => {
-                writer.end_step(h.step)?;
                 drop(sample);
-                acks.send_copy(RecAck {
-                    step: h.step,
-                    finished: 0,
-                })
-                .map_err(|e| fail("acknowledging", e))?;
-                notifier
-                    .notify()
-                    .map_err(|e| fail("waking the coordinator", e))?;
+                writer.send(Op::End(h.step))?;
             }
             kind::FINISH => {
                 drop(sample);
-                let summary = writer.finish()?;
-                acks.send_copy(RecAck {
-                    step: u64::MAX,
-                    finished: 1,
-                })
-                .map_err(|e| fail("acknowledging", e))?;
-                notifier
-                    .notify()
-                    .map_err(|e| fail("waking the coordinator", e))?;
-                return Ok(summary.bytes);
+                return writer.finish();
             }
             other => {
                 return Err(fail(
@@ -1004,6 +1018,191 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
                 ));
             }
         }
+    }
+}
+
+/// What the recorder's reading thread hands its writer thread, in log order.
+enum Op {
+    Configuration(u64, PositionsBuffer),
+    Info(StepInfo),
+    Ghosts(u64, Vec<(i64, i64, f64, f64)>),
+    State(EngineState),
+    Virtual {
+        step: u64,
+        set: u32,
+        ring: u32,
+        positions: Vec<f64>,
+    },
+    /// End the step (which may close a chunk), then acknowledge it.
+    End(u64),
+    /// Write the summary, acknowledge, stop.
+    Finish,
+}
+
+/// Configuration buffers in use at once: one filled by the reading thread while the writer
+/// writes the other.
+const BUFFERS: usize = 2;
+
+/// The recorder's writer thread: it owns the [`LogWriter`] and the acknowledgement ports,
+/// writes the [`Op`]s it is sent in order and gives configuration buffers back. Dropped
+/// without [`WriterThread::finish`] (the reading thread failed), it still writes what it was
+/// sent and closes the log as a dropped [`LogWriter`] does, before the drop returns.
+struct WriterThread {
+    ops: Option<Sender<Op>>,
+    free: Receiver<PositionsBuffer>,
+    ready: Option<Receiver<()>>,
+    made: usize,
+    handle: Option<std::thread::JoinHandle<Result<Option<u64>, RecordError>>>,
+}
+
+impl WriterThread {
+    /// Starts the thread: it creates the acknowledgement publisher and the log, then waits
+    /// for `Op`s (at most `queue` of them wait). [`WriterThread::ready`] waits for the start.
+    fn start(
+        prefix: &str,
+        out: &Path,
+        header: &LogHeader,
+        options: WriterOptions,
+        queue: usize,
+    ) -> Result<WriterThread, RecordError> {
+        let (ops_tx, ops_rx) = crossbeam::channel::bounded::<Op>(queue.max(1));
+        let (free_tx, free_rx) = crossbeam::channel::unbounded::<PositionsBuffer>();
+        let (ready_tx, ready_rx) = crossbeam::channel::bounded::<()>(1);
+        let (prefix, out, header) = (prefix.to_owned(), out.to_owned(), header.clone());
+        let handle = std::thread::Builder::new()
+            .name("swarm-rec-write".into())
+            .spawn(move || -> Result<Option<u64>, RecordError> {
+                // iceoryx2's ports stay on the thread that made them.
+                let node = NodeBuilder::new()
+                    .create::<Svc>()
+                    .map_err(|e| fail("creating the recorder's writer node", e))?;
+                let (ack, to_coord) = from_recorder(&node, &prefix, false)?;
+                let acks = ack
+                    .publisher_builder()
+                    .create()
+                    .map_err(|e| fail("publishing acks", e))?;
+                let notifier = to_coord
+                    .notifier_builder()
+                    .create()
+                    .map_err(|e| fail("notifying the coordinator", e))?;
+                let ack = |step, finished| -> Result<(), RecordError> {
+                    acks.send_copy(RecAck { step, finished })
+                        .map_err(|e| fail("acknowledging", e))?;
+                    notifier
+                        .notify()
+                        .map_err(|e| fail("waking the coordinator", e))?;
+                    Ok(())
+                };
+                let mut writer = LogWriter::create(&out, &header, &options)?;
+                let _ = ready_tx.send(());
+                for op in ops_rx {
+                    match op {
+                        Op::Configuration(step, mut buf) => {
+                            writer.write_configuration_buffer(step, &mut buf)?;
+                            let _ = free_tx.send(buf);
+                        }
+                        Op::Info(info) => writer.write_step_info(&info)?,
+                        Op::Ghosts(step, g) => writer.write_ghosts(step, &g)?,
+                        Op::State(state) => writer.write_state(&state)?,
+                        Op::Virtual {
+                            step,
+                            set,
+                            ring,
+                            positions,
+                        } => writer.write_virtual(step, set, ring, &positions)?,
+                        Op::End(step) => {
+                            writer.end_step(step)?;
+                            ack(step, 0)?;
+                        }
+                        Op::Finish => {
+                            let summary = writer.finish()?;
+                            ack(u64::MAX, 1)?;
+                            return Ok(Some(summary.bytes));
+                        }
+                    }
+                }
+                Ok(None)
+            })
+            .map_err(|e| fail("starting the recorder's writer thread", e))?;
+        Ok(WriterThread {
+            ops: Some(ops_tx),
+            free: free_rx,
+            ready: Some(ready_rx),
+            made: 0,
+            handle: Some(handle),
+        })
+    }
+
+    /// Waits until the thread has its ports and the log (or failed making them).
+    fn ready(&mut self) -> Result<(), RecordError> {
+        match self.ready.take().map(|r| r.recv()) {
+            Some(Err(_)) => Err(self.failed()),
+            _ => Ok(()),
+        }
+    }
+
+    /// A configuration buffer to fill: a free one, a new one while fewer than [`BUFFERS`]
+    /// exist, or the next one the writer gives back.
+    fn buffer(&mut self) -> Result<PositionsBuffer, RecordError> {
+        if let Ok(b) = self.free.try_recv() {
+            return Ok(b);
+        }
+        if self.made < BUFFERS {
+            self.made += 1;
+            return Ok(PositionsBuffer::new());
+        }
+        self.free.recv().map_err(|_| self.failed())
+    }
+
+    fn send(&mut self, op: Op) -> Result<(), RecordError> {
+        let sent = self.ops.as_ref().map(|ops| ops.send(op).is_ok());
+        if sent == Some(true) {
+            Ok(())
+        } else {
+            Err(self.failed())
+        }
+    }
+
+    /// An error if the thread has stopped.
+    fn check(&mut self) -> Result<(), RecordError> {
+        match &self.handle {
+            Some(h) if !h.is_finished() => Ok(()),
+            _ => Err(self.failed()),
+        }
+    }
+
+    /// Finishes the log; returns the file's size.
+    fn finish(mut self) -> Result<u64, RecordError> {
+        self.send(Op::Finish)?;
+        match self.join() {
+            Ok(Some(bytes)) => Ok(bytes),
+            Ok(None) => Err(fail("the recorder's writer", "stopped before finishing")),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// Why the thread stopped (it is joined).
+    fn failed(&mut self) -> RecordError {
+        match self.join() {
+            Err(e) => e,
+            Ok(_) => fail("the recorder's writer", "stopped"),
+        }
+    }
+
+    fn join(&mut self) -> Result<Option<u64>, RecordError> {
+        self.ops = None;
+        match self.handle.take() {
+            Some(h) => h
+                .join()
+                .unwrap_or_else(|_| Err(fail("the recorder's writer", "panicked"))),
+            None => Err(fail("the recorder's writer", "stopped")),
+        }
+    }
+}
+
+impl Drop for WriterThread {
+    fn drop(&mut self) {
+        let _ = self.join();
     }
 }
 

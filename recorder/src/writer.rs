@@ -13,7 +13,7 @@ use foxglove::messages::PointCloud;
 use mcap::records::{MessageHeader, Metadata};
 use swarm_agents::EngineState;
 
-use crate::codec::{self, CloudEncoder, StepInfo};
+use crate::codec::{self, CloudEncoder, PositionsBuffer, StepInfo};
 use crate::header::{HEADER_METADATA, LogHeader, SCENE_ATTACHMENT, SCENE_MEDIA_TYPE};
 use crate::{
     RecordError, SUMMARY_METADATA, TOPIC_CONFIGURATION, TOPIC_GHOSTS, TOPIC_STATE, TOPIC_STEP,
@@ -326,6 +326,34 @@ impl LogWriter {
         let data = self
             .clouds
             .positions_with(t, codec::FRAME_ID, len, fill)
+            .map_err(|reason| invalid(&self.path, WHAT, step, reason))?;
+        put(
+            &self.path,
+            &mut self.mcap,
+            &mut self.tallies,
+            &mut self.bytes_in_chunk,
+            (TOPIC_CONFIGURATION, self.ids.configuration),
+            step,
+            t,
+            data,
+        )
+    }
+
+    /// [`LogWriter::write_configuration`] of the positions in `buf`, encoded in place (the
+    /// message head goes in front of them: no copy of the positions is made). The buffer's
+    /// values are spent (turned little-endian on a big-endian machine); refill it to reuse it.
+    pub fn write_configuration_buffer(
+        &mut self,
+        step: u64,
+        buf: &mut PositionsBuffer,
+    ) -> Result<(), RecordError> {
+        const WHAT: &str = "configuration";
+        self.check_step(WHAT, step)?;
+        self.check_len(WHAT, step, buf.len(), self.header.configuration_len())?;
+        let t = self.log_time(step)?;
+        let data = self
+            .clouds
+            .positions_in(t, codec::FRAME_ID, buf)
             .map_err(|reason| invalid(&self.path, WHAT, step, reason))?;
         put(
             &self.path,
