@@ -45,7 +45,7 @@
 //! apart. With `k = 0` this is the exact law above.
 
 use crate::fast::{Gather, Isa, RingField};
-use crate::lattice::{Grid, Rings};
+use crate::lattice::{Divisor, Grid, Rings};
 use crate::{ModelError, Scenario};
 
 /// The largest halo delay (steps) [`BlockCore::set_halo_delay`] accepts; transports size their
@@ -691,13 +691,14 @@ pub const TILE: usize = 8;
 
 /// The true row-major index (`j * n + i`) of every cell of rings `a..b`, in ring order.
 fn row_major(grid: &Grid, rings: &Rings, a: usize, b: usize) -> Vec<u32> {
-    let (n, stride, d) = (grid.size(), grid.stride(), grid.depth());
+    let (n, d) = (grid.size() as u32, grid.depth() as u32);
+    let rows = Divisor::new(grid.stride() as u32);
     rings
         .rings(a, b)
         .iter()
         .map(|&k| {
-            let k = k as usize;
-            ((k / stride - d) * n + (k % stride - d)) as u32
+            let (j, i) = rows.div_rem(k);
+            (j - d) * n + (i - d)
         })
         .collect()
 }
@@ -708,9 +709,10 @@ fn row_major(grid: &Grid, rings: &Rings, a: usize, b: usize) -> Vec<u32> {
 pub fn tile_order(row_major: &[u32], n: usize, tile: usize) -> Vec<u32> {
     assert!(tile >= 1, "tiles of at least one cell");
     let tiles_per_row = n.div_ceil(tile);
+    let (rows, tiles) = (Divisor::new(n as u32), Divisor::new(tile as u32));
     let tile_of = |q: u32| {
-        let q = q as usize;
-        (q / n / tile) * tiles_per_row + (q % n) / tile
+        let (j, i) = rows.div_rem(q);
+        (tiles.div_rem(j).0 as usize) * tiles_per_row + tiles.div_rem(i).0 as usize
     };
     // Counting sort by tile, stable.
     let mut start = vec![0u32; tiles_per_row * tiles_per_row + 1];

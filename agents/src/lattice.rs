@@ -195,6 +195,11 @@ impl Rings {
         self.ring_of[j * grid.size() + i] as usize
     }
 
+    /// Ring of every true cell, row-major by `j` (index `j * size + i`).
+    pub fn ring_of_cells(&self) -> &[u32] {
+        &self.ring_of
+    }
+
     /// Size of the largest ring.
     pub fn widest(&self) -> usize {
         self.starts
@@ -202,6 +207,34 @@ impl Rings {
             .map(|w| w[1] - w[0])
             .max()
             .unwrap_or(0)
+    }
+}
+
+/// Division of `u32`s by one divisor fixed in advance, without a divide instruction (which
+/// costs tens of cycles; start-up divides every cell's index by the row length several times):
+/// with `m = ceil(2^64 / d)`, `n / d` is `(m * n) >> 64`, exactly, for every `u32` `n`
+/// (Lemire, Kaser and Kurz, "Faster remainder by direct computation", 2019).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Divisor {
+    d: u32,
+    m: u128,
+}
+
+impl Divisor {
+    /// Division by `d` (not 0).
+    pub fn new(d: u32) -> Divisor {
+        assert!(d > 0, "division by zero");
+        Divisor {
+            d,
+            m: (1u128 << 64).div_ceil(d as u128),
+        }
+    }
+
+    /// `(n / d, n % d)`.
+    #[inline]
+    pub fn div_rem(self, n: u32) -> (u32, u32) {
+        let q = ((self.m * n as u128) >> 64) as u32;
+        (q, n - q * self.d)
     }
 }
 
@@ -237,7 +270,7 @@ fn distances(grid: &Grid, set: &[Cell]) -> Result<Vec<u32>, ModelError> {
 
 /// Calls `f(value, from, to)` for every maximal run `row[from..to]` of one value, in order.
 #[inline]
-fn for_runs(row: &[u32], mut f: impl FnMut(usize, usize, usize)) {
+pub(crate) fn for_runs(row: &[u32], mut f: impl FnMut(usize, usize, usize)) {
     let mut from = 0;
     while from < row.len() {
         let v = row[from];
@@ -416,6 +449,30 @@ mod tests {
                 Rings::new(&g, bad).unwrap_err().to_string(),
                 "{bad:?}"
             );
+        }
+    }
+
+    #[test]
+    fn divisors_divide_exactly() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut ds: Vec<u32> = (1..=70)
+            .chain([255, 256, 1024, 1028, 4100, 65_535, 65_536])
+            .collect();
+        ds.extend([u32::MAX / 2, u32::MAX - 1, u32::MAX]);
+        ds.extend((0..200).map(|_| (next() as u32).max(1)));
+        for d in ds {
+            let div = Divisor::new(d);
+            let edges = [0, 1, d - 1, d, d.saturating_add(1), u32::MAX - 1, u32::MAX];
+            let randoms: Vec<u32> = (0..500).map(|_| next() as u32).collect();
+            for n in edges.into_iter().chain(randoms) {
+                assert_eq!(div.div_rem(n), (n / d, n % d), "{n} / {d}");
+            }
         }
     }
 

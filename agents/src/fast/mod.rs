@@ -29,7 +29,7 @@ mod simd;
 
 pub use simd::Isa;
 
-use crate::lattice::{Grid, Rings};
+use crate::lattice::{Divisor, Grid, Rings};
 use crate::law::Law;
 use plan::{Plan, Sums};
 use simd::RunFn;
@@ -93,22 +93,29 @@ impl RingField {
             Sums::Both => simd::select::<8, 16>(isa, t),
         });
         let c = law.coefficients();
-        let ring0 = if plan.available.0 == 0 {
-            rings
-                .ring(0)
+        // Every listed cell is a true cell: its row-major index from its padded one.
+        let (stride, d, n) = (
+            grid.stride() as u32,
+            grid.depth() as u32,
+            grid.size() as u32,
+        );
+        let rows = Divisor::new(stride);
+        let primaries = |cells: &[u32]| -> Vec<u32> {
+            cells
                 .iter()
-                .map(|&p| plan.primary_of[true_index(grid, p as usize)])
+                .map(|&p| {
+                    let (j, i) = rows.div_rem(p);
+                    plan.primary_of[((j - d) * n + (i - d)) as usize]
+                })
                 .collect()
+        };
+        let ring0 = if plan.available.0 == 0 {
+            primaries(rings.ring(0))
         } else {
             Vec::new()
         };
         let (alo, ahi) = plan.available;
-        let order_loc = rings
-            .rings(alo, ahi)
-            .iter()
-            .map(|&p| plan.primary_of[true_index(grid, p as usize)])
-            .collect();
-        let order_loc: Vec<u32> = order_loc;
+        let order_loc = primaries(rings.rings(alo, ahi));
         assert!(
             !order_loc.contains(&u32::MAX),
             "every cell of the available rings is stored"

@@ -216,67 +216,89 @@ impl Plan {
         let computed = |r: u32| (clo..chi).contains(&r);
         let available = |r: u32| (alo..ahi).contains(&r);
 
-        let ring: Vec<u32> = (0..n * n)
-            .map(|k| rings.ring_of(grid, k % n, k / n) as u32)
-            .collect();
+        let ring = rings.ring_of_cells();
         let (ni, gi) = (n as i64, g as i64);
 
-        // Orientation of each stored cell: 0 (H) or 1 (V); 2 for cells not stored.
+        // Orientation of each stored cell: 0 (H) or 1 (V); 2 for cells not stored. A computed
+        // cell goes where its ring's segment through it is longer: the run of its ring along
+        // its row (horizontal) against the run along its column (vertical), which is the run
+        // upwards from the cell plus the run downwards, less the cell.
         let mut orientation = vec![2u8; n * n];
         {
-            // Length of the same-ring vertical segment through each cell: counted from below,
-            // then from above; horizontal segments row by row.
+            // Row by row, whole rows at a time (the compiler vectorises across `i`): `up` is
+            // the same-ring run below and including each cell, `down` the run above.
             let mut up = vec![1u32; n * n];
             for j in 1..n {
-                for i in 0..n {
-                    if ring[(j - 1) * n + i] == ring[j * n + i] {
-                        up[j * n + i] = up[(j - 1) * n + i] + 1;
-                    }
+                let (below, rest) = up.split_at_mut(j * n);
+                let (rb, rj) = (&ring[(j - 1) * n..j * n], &ring[j * n..(j + 1) * n]);
+                for (((u, &ub), &a), &b) in rest[..n]
+                    .iter_mut()
+                    .zip(&below[(j - 1) * n..])
+                    .zip(rb)
+                    .zip(rj)
+                {
+                    *u = if a == b { ub + 1 } else { 1 };
                 }
             }
             let mut down = vec![0u32; n];
-            let mut left = vec![0u32; n];
+            let mut horizontal = vec![0u32; n];
             for j in (0..n).rev() {
                 let row = &ring[j * n..(j + 1) * n];
-                for i in 0..n {
-                    left[i] = if i > 0 && row[i - 1] == row[i] {
-                        left[i - 1] + 1
-                    } else {
-                        1
-                    };
+                if j + 1 < n {
+                    let above = &ring[(j + 1) * n..(j + 2) * n];
+                    for ((d, &a), &b) in down.iter_mut().zip(above).zip(row) {
+                        *d = if a == b { *d + 1 } else { 1 };
+                    }
+                } else {
+                    down.fill(1);
                 }
-                let mut right = 0u32;
-                for i in (0..n).rev() {
-                    right = if i + 1 < n && row[i + 1] == row[i] {
-                        right + 1
-                    } else {
-                        1
-                    };
-                    let horizontal = left[i] + right - 1;
-                    down[i] = if j + 1 < n && ring[(j + 1) * n + i] == row[i] {
-                        down[i] + 1
-                    } else {
-                        1
-                    };
-                    let vertical = up[j * n + i] + down[i] - 1;
-                    if computed(row[i]) {
-                        orientation[j * n + i] = if horizontal >= vertical { 0 } else { 1 };
+                crate::lattice::for_runs(row, |_, from, to| {
+                    horizontal[from..to].fill((to - from) as u32)
+                });
+                let cells = orientation[j * n..(j + 1) * n]
+                    .iter_mut()
+                    .zip(row)
+                    .zip(&horizontal)
+                    .zip(&up[j * n..(j + 1) * n])
+                    .zip(&down);
+                for ((((o, &r), &h), &u), &d) in cells {
+                    if computed(r) {
+                        *o = if h >= u + d - 1 { 0 } else { 1 };
                     }
                 }
             }
         }
 
-        // Row extents: every computed cell and every neighbour it reads, in its orientation.
+        // Row extents: every computed cell and every neighbour it reads, in its orientation;
+        // a run of cells of one orientation along a lattice row at once (the rows' extents
+        // are unions of intervals, so the order and grouping of inclusions do not matter).
         let mut layout = Layout::new(n + 2 * g, gi);
         for j in 0..ni {
-            for i in 0..ni {
-                let o = orientation[(j * ni + i) as usize];
-                if o < 2 {
-                    let (x, y) = orient(o as usize, i, j);
-                    for dy in -gi..=gi {
-                        layout.include(o as usize, x - gi, x + gi, y + dy);
-                    }
+            let row = &orientation[(j * ni) as usize..((j + 1) * ni) as usize];
+            let mut from = 0usize;
+            while from < n {
+                let o = row[from];
+                let mut to = from + 1;
+                while to < n && row[to] == o {
+                    to += 1;
                 }
+                let (i0, i1) = (from as i64, to as i64 - 1);
+                match o {
+                    // Upright: lattice row j holds the run, rows j - g ..= j + g its neighbours.
+                    0 => {
+                        for dy in -gi..=gi {
+                            layout.include(0, i0 - gi, i1 + gi, j + dy);
+                        }
+                    }
+                    // Transposed: each cell (i, j) is at x = j of storage row i.
+                    1 => {
+                        for y in i0 - gi..=i1 + gi {
+                            layout.include(1, j - gi, j + gi, y);
+                        }
+                    }
+                    _ => {}
+                }
+                from = to;
             }
         }
         // Cells set from outside (leaders, halo rings): stored where they are read, or upright.
