@@ -821,6 +821,16 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         )
     })?;
     let parent = std::os::unix::process::parent_id();
+    let per_step = 5 + args.virtual_per_step;
+    let options = WriterOptions {
+        compression: args.compression,
+        compression_level: args.compression_level,
+        compression_threads: args.compression_threads,
+        ..WriterOptions::default()
+    };
+    // The writer thread creates the acknowledgement publisher (the handshake's other half)
+    // while this thread subscribes; it creates the log once the handshake is done (below).
+    let mut writer = WriterThread::start(&args.prefix, &args.out, &header, options)?;
     // The block subscriptions first: the coordinator's handshake with this process ends
     // only after they exist, and the agents' own handshake waits for them. The assembler is
     // built after the handshake (below), while the coordinator goes on starting up.
@@ -834,7 +844,6 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
     let node = NodeBuilder::new()
         .create::<Svc>()
         .map_err(|e| fail("creating the recorder node", e))?;
-    let per_step = 5 + args.virtual_per_step;
     let (rec, to_rec) = to_recorder(&node, &args.prefix, Sizing { per_step }, false)?;
     let subscriber = rec
         .subscriber_builder()
@@ -844,15 +853,11 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         .listener_builder()
         .create()
         .map_err(|e| fail("listening for the coordinator", e))?;
-    let options = WriterOptions {
-        compression: args.compression,
-        compression_level: args.compression_level,
-        compression_threads: args.compression_threads,
-        ..WriterOptions::default()
-    };
-    // The writer thread creates the acknowledgement publisher (the handshake's other half)
-    // and the log, while this thread builds the assembler.
-    let mut writer = WriterThread::start(&args.prefix, &args.out, &header, options, 2 * per_step)?;
+    // Creating the log can take tens of milliseconds (truncating a large log of an earlier
+    // run frees its blocks, and holds the file system's journal, which every iceoryx2 service
+    // and node here and in the agents also writes to): after this process's part of the
+    // handshake, while the assembler is built.
+    writer.create_log();
     let mut blocks = match (&args.blocks, block_reader) {
         (Some(b), Some(reader)) => {
             let scenario = read_scenario_file(&b.scenario_file)
@@ -1039,35 +1044,52 @@ enum Op {
     Finish,
 }
 
-/// Configuration buffers in use at once: one filled by the reading thread while the writer
-/// writes the other.
-const BUFFERS: usize = 2;
+/// Bytes of configuration buffers the reading thread may fill ahead of the writer: at least
+/// two buffers (one filled while the other is written), and up to [`REC_DEPTH`] + 1 when
+/// configurations are small, so that the reading thread is held back by the coordinator's
+/// flow control rather than by the writer (every wait of one thread for the other is a
+/// wake-up, tens of microseconds on a busy machine, against about 2 ms per step at N = 256).
+const BUFFER_BYTES: usize = 32 << 20;
+
+/// Steps whose messages may wait for the writer thread (their buffers bound it too).
+const QUEUED_STEPS: usize = REC_DEPTH as usize + 1;
 
 /// The recorder's writer thread: it owns the [`LogWriter`] and the acknowledgement ports,
-/// writes the [`Op`]s it is sent in order and gives configuration buffers back. Dropped
-/// without [`WriterThread::finish`] (the reading thread failed), it still writes what it was
-/// sent and closes the log as a dropped [`LogWriter`] does, before the drop returns.
+/// writes the [`Op`]s it is sent in order and gives configuration buffers back. A step's
+/// `Op`s travel together, handed over at its `End` (one wake-up of the writer per step rather
+/// than one per message: at N = 256 a step takes about 2 ms, and a wake-up tens of
+/// microseconds on a busy machine). Dropped without [`WriterThread::finish`] (the reading
+/// thread failed), it still writes what it was sent and closes the log as a dropped
+/// [`LogWriter`] does, before the drop returns.
 struct WriterThread {
-    ops: Option<Sender<Op>>,
+    ops: Option<Sender<Vec<Op>>>,
+    /// The open step's `Op`s, not yet handed over.
+    pending: Vec<Op>,
     free: Receiver<PositionsBuffer>,
     ready: Option<Receiver<()>>,
+    /// Tells the thread to create the log.
+    create: Option<Sender<()>>,
+    /// Buffers made so far, and at most.
     made: usize,
+    buffers: usize,
     handle: Option<std::thread::JoinHandle<Result<Option<u64>, RecordError>>>,
 }
 
 impl WriterThread {
     /// Starts the thread: it creates the acknowledgement publisher and the log, then waits
-    /// for `Op`s (at most `queue` of them wait). [`WriterThread::ready`] waits for the start.
+    /// for `Op`s. [`WriterThread::ready`] waits for the start.
     fn start(
         prefix: &str,
         out: &Path,
         header: &LogHeader,
         options: WriterOptions,
-        queue: usize,
     ) -> Result<WriterThread, RecordError> {
-        let (ops_tx, ops_rx) = crossbeam::channel::bounded::<Op>(queue.max(1));
+        let buffers = (BUFFER_BYTES / (8 * header.configuration_len()).max(1))
+            .clamp(2, REC_DEPTH as usize + 1);
+        let (ops_tx, ops_rx) = crossbeam::channel::bounded::<Vec<Op>>(QUEUED_STEPS);
         let (free_tx, free_rx) = crossbeam::channel::unbounded::<PositionsBuffer>();
         let (ready_tx, ready_rx) = crossbeam::channel::bounded::<()>(1);
+        let (create_tx, create_rx) = crossbeam::channel::bounded::<()>(1);
         let (prefix, out, header) = (prefix.to_owned(), out.to_owned(), header.clone());
         let handle = std::thread::Builder::new()
             .name("swarm-rec-write".into())
@@ -1093,9 +1115,12 @@ impl WriterThread {
                         .map_err(|e| fail("waking the coordinator", e))?;
                     Ok(())
                 };
+                if create_rx.recv().is_err() {
+                    return Ok(None);
+                }
                 let mut writer = LogWriter::create(&out, &header, &options)?;
                 let _ = ready_tx.send(());
-                for op in ops_rx {
+                for op in ops_rx.into_iter().flatten() {
                     match op {
                         Op::Configuration(step, mut buf) => {
                             writer.write_configuration_buffer(step, &mut buf)?;
@@ -1126,41 +1151,59 @@ impl WriterThread {
             .map_err(|e| fail("starting the recorder's writer thread", e))?;
         Ok(WriterThread {
             ops: Some(ops_tx),
+            pending: Vec::new(),
+            buffers,
             free: free_rx,
             ready: Some(ready_rx),
+            create: Some(create_tx),
             made: 0,
             handle: Some(handle),
         })
     }
 
+    /// Lets the thread create the log (it has made its ports meanwhile).
+    fn create_log(&mut self) {
+        if let Some(tx) = self.create.take() {
+            let _ = tx.send(());
+        }
+    }
+
     /// Waits until the thread has its ports and the log (or failed making them).
     fn ready(&mut self) -> Result<(), RecordError> {
+        self.create_log();
         match self.ready.take().map(|r| r.recv()) {
             Some(Err(_)) => Err(self.failed()),
             _ => Ok(()),
         }
     }
 
-    /// A configuration buffer to fill: a free one, a new one while fewer than [`BUFFERS`]
-    /// exist, or the next one the writer gives back.
+    /// A configuration buffer to fill: a free one, a new one while fewer than allowed exist
+    /// ([`BUFFER_BYTES`]), or the next one the writer gives back.
     fn buffer(&mut self) -> Result<PositionsBuffer, RecordError> {
         if let Ok(b) = self.free.try_recv() {
             return Ok(b);
         }
-        if self.made < BUFFERS {
+        if self.made < self.buffers {
             self.made += 1;
             return Ok(PositionsBuffer::new());
         }
         self.free.recv().map_err(|_| self.failed())
     }
 
+    /// Queues `op`; the step's `Op`s go to the writer at its end (or at `Finish`).
     fn send(&mut self, op: Op) -> Result<(), RecordError> {
-        let sent = self.ops.as_ref().map(|ops| ops.send(op).is_ok());
-        if sent == Some(true) {
-            Ok(())
-        } else {
-            Err(self.failed())
+        let last = matches!(op, Op::End(_) | Op::Finish);
+        self.pending.push(op);
+        if last && !self.hand_over() {
+            return Err(self.failed());
         }
+        Ok(())
+    }
+
+    /// Hands the pending `Op`s to the writer; false if it has stopped.
+    fn hand_over(&mut self) -> bool {
+        let ops = std::mem::take(&mut self.pending);
+        ops.is_empty() || self.ops.as_ref().is_some_and(|tx| tx.send(ops).is_ok())
     }
 
     /// An error if the thread has stopped.
@@ -1190,7 +1233,11 @@ impl WriterThread {
     }
 
     fn join(&mut self) -> Result<Option<u64>, RecordError> {
+        // What was received is written, even without its step's end.
+        self.hand_over();
         self.ops = None;
+        // A thread still waiting to create the log stops without one.
+        self.create = None;
         match self.handle.take() {
             Some(h) => h
                 .join()
