@@ -6,19 +6,23 @@
 //! | service | kind | from → to |
 //! |---|---|---|
 //! | `<prefix>/rec` | pub-sub `[f64]` + [`RecHeader`] | coordinator → recorder: the messages of each step |
-//! | `<prefix>/rec/ack` | pub-sub [`RecAck`] | recorder → coordinator: the last step written |
+//! | `<prefix>/rec/ack` | pub-sub [`RecAck`] | recorder → coordinator: the last step taken |
 //! | `<prefix>/rec/wake` | event | coordinator → recorder |
 //! | `<prefix>/rec/wake-coord` | event | recorder → coordinator |
 //!
 //! **Back-pressure without spinning.** Before it sends anything of step `m`, the coordinator
 //! waits (blocked on its wake-up event) until the recorder has acknowledged the `REC_DEPTH`-th
-//! last step it ended (`m - REC_DEPTH` when every step is recorded); the wait is reported as back-pressure in the run summary. Nothing is ever
-//! dropped: the slice service is lossless and never holds more than `REC_DEPTH` steps.
+//! last step it ended (`m - REC_DEPTH` when every step is recorded); the wait is reported as
+//! back-pressure in the run summary. Nothing is ever dropped: the slice service is lossless
+//! and never holds more than `REC_DEPTH` steps. A step counts as taken once the recorder has
+//! handed it to its writer thread (below), whose queue is bounded too: when the writer falls
+//! behind, the recorder stops taking steps, and the coordinator waits.
 //!
 //! **Messages of a step**, each a slice with a header naming its kind: optional virtual
 //! configurations, the configuration with its step information, optional ghosts, an optional
-//! state checkpoint, then `END` (the recorder ends the step, which may close a chunk, and
-//! acknowledges it). `FINISH` makes the recorder write the summary and exit.
+//! state checkpoint, then `END` (the recorder hands the step to its writer, which ends it and
+//! may close a chunk, and acknowledges it). `FINISH` makes the recorder write what it holds
+//! and the summary, acknowledge, and exit.
 //!
 //! **Blocks read directly.** In a run of agent processes ([`RecorderOptions::blocks`]) the
 //! recorder subscribes to every agent's block service itself
@@ -31,11 +35,11 @@
 //! coordinator's window, so a recorder that falls behind holds back the coordinator (the
 //! back-pressure above), never an agent mid-step.
 //!
-//! **Two threads.** The recorder's main thread takes the messages (and blocks) and assembles
-//! each configuration into a [`PositionsBuffer`]; a writer thread owns the [`LogWriter`], writes
-//! everything in the order it came, and sends the acknowledgements. Two buffers alternate, so
-//! the next step is assembled while the last one is compressed, and an agent's block is held
-//! only while it is copied.
+//! **Two threads.** The recorder's main thread takes the messages (and blocks), assembles
+//! each configuration into a [`PositionsBuffer`] and acknowledges; a writer thread owns the
+//! [`LogWriter`] and writes everything in the order it came. At least two buffers alternate
+//! (up to `REC_DEPTH + 1` when configurations are small), so the next step is assembled while
+//! the last one is compressed, and an agent's block is held only while it is copied.
 //!
 //! **Failures.** The coordinator knows its child: a recorder that dies is noticed at the next
 //! wait (`Child::try_wait`), and the run stops with the log as the recorder left it (every
@@ -113,7 +117,8 @@ pub struct RecHeader {
     pub reserved: u32,
 }
 
-/// The recorder's acknowledgement: every message up to `step`'s end is written.
+/// The recorder's acknowledgement: every message up to `step`'s end is taken (queued for the
+/// writer thread, in order; the `finished` acknowledgement comes once the log is complete).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[type_name("SwarmRecAck")]
 #[repr(C)]
@@ -555,7 +560,7 @@ impl RecorderProcess {
     ) -> Result<(), RecordError> {
         self.attach()?;
         self.check_alive()?;
-        // At most REC_DEPTH steps in flight: the REC_DEPTH-th last step ended must be written.
+        // At most REC_DEPTH steps in flight: the REC_DEPTH-th last step ended must be taken.
         if header.kind != kind::FINISH && self.ended.len() == REC_DEPTH as usize {
             let oldest = self.ended[0];
             self.wait_acked(oldest)?;
@@ -802,9 +807,10 @@ const BLOCK_TIMEOUT: Duration = Duration::from_secs(10);
 ///
 /// Two threads. This one takes the coordinator's messages (and, in a run of agent processes,
 /// the agents' blocks), assembles each configuration into a [`PositionsBuffer`] and hands
-/// everything to a writer thread ([`WriterThread`]), which owns the log, writes in order and
-/// acknowledges each ended step. So the next step's assembly overlaps the compression of the
-/// last one, and the agents' blocks are given back as soon as they are copied.
+/// everything to a writer thread ([`WriterThread`]), which owns the log and writes in order;
+/// it acknowledges each step handed over. So the next step's assembly overlaps the
+/// compression of the last one, and the agents' blocks are given back as soon as they are
+/// copied.
 pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
     set_log_level(LogLevel::Error);
     let header: LogHeader = serde_json::from_slice(&std::fs::read(&args.header_file).map_err(
@@ -828,9 +834,6 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         compression_threads: args.compression_threads,
         ..WriterOptions::default()
     };
-    // The writer thread creates the acknowledgement publisher (the handshake's other half)
-    // while this thread subscribes; it creates the log once the handshake is done (below).
-    let mut writer = WriterThread::start(&args.prefix, &args.out, &header, options)?;
     // The block subscriptions first: the coordinator's handshake with this process ends
     // only after they exist, and the agents' own handshake waits for them. The assembler is
     // built after the handshake (below), while the coordinator goes on starting up.
@@ -845,19 +848,36 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         .create::<Svc>()
         .map_err(|e| fail("creating the recorder node", e))?;
     let (rec, to_rec) = to_recorder(&node, &args.prefix, Sizing { per_step }, false)?;
+    let (ack, to_coord) = from_recorder(&node, &args.prefix, false)?;
     let subscriber = rec
         .subscriber_builder()
         .create()
         .map_err(|e| fail("subscribing to the coordinator", e))?;
+    let acks = ack
+        .publisher_builder()
+        .create()
+        .map_err(|e| fail("publishing acks", e))?;
     let listener = to_rec
         .listener_builder()
         .create()
         .map_err(|e| fail("listening for the coordinator", e))?;
-    // Creating the log can take tens of milliseconds (truncating a large log of an earlier
-    // run frees its blocks, and holds the file system's journal, which every iceoryx2 service
-    // and node here and in the agents also writes to): after this process's part of the
-    // handshake, while the assembler is built.
-    writer.create_log();
+    let notifier = to_coord
+        .notifier_builder()
+        .create()
+        .map_err(|e| fail("notifying the coordinator", e))?;
+    let ack = |step, finished| -> Result<(), RecordError> {
+        acks.send_copy(RecAck { step, finished })
+            .map_err(|e| fail("acknowledging", e))?;
+        notifier
+            .notify()
+            .map_err(|e| fail("waking the coordinator", e))?;
+        Ok(())
+    };
+    // The writer thread creates the log (which can take tens of milliseconds: truncating a
+    // large log of an earlier run frees its blocks and holds the file system's journal, which
+    // iceoryx2's service files here and in the agents are synced through) while this thread
+    // builds the assembler, after its part of the handshake.
+    let mut writer = WriterThread::start(&args.out, &header, options)?;
     let mut blocks = match (&args.blocks, block_reader) {
         (Some(b), Some(reader)) => {
             let scenario = read_scenario_file(&b.scenario_file)
@@ -1011,10 +1031,13 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
             kind::END => {
                 drop(sample);
                 writer.send(Op::End(h.step))?;
+                ack(h.step, 0)?;
             }
             kind::FINISH => {
                 drop(sample);
-                return writer.finish();
+                let bytes = writer.finish()?;
+                ack(u64::MAX, 1)?;
+                return Ok(bytes);
             }
             other => {
                 return Err(fail(
@@ -1038,9 +1061,9 @@ enum Op {
         ring: u32,
         positions: Vec<f64>,
     },
-    /// End the step (which may close a chunk), then acknowledge it.
+    /// End the step (which may close a chunk).
     End(u64),
-    /// Write the summary, acknowledge, stop.
+    /// Write the summary, stop.
     Finish,
 }
 
@@ -1054,21 +1077,18 @@ const BUFFER_BYTES: usize = 32 << 20;
 /// Steps whose messages may wait for the writer thread (their buffers bound it too).
 const QUEUED_STEPS: usize = REC_DEPTH as usize + 1;
 
-/// The recorder's writer thread: it owns the [`LogWriter`] and the acknowledgement ports,
-/// writes the [`Op`]s it is sent in order and gives configuration buffers back. A step's
-/// `Op`s travel together, handed over at its `End` (one wake-up of the writer per step rather
-/// than one per message: at N = 256 a step takes about 2 ms, and a wake-up tens of
-/// microseconds on a busy machine). Dropped without [`WriterThread::finish`] (the reading
-/// thread failed), it still writes what it was sent and closes the log as a dropped
-/// [`LogWriter`] does, before the drop returns.
+/// The recorder's writer thread: it owns the [`LogWriter`], writes the [`Op`]s it is sent in
+/// order and gives configuration buffers back. A step's `Op`s travel together, handed over at
+/// its `End` (one wake-up of the writer per step rather than one per message: at N = 256 a
+/// step takes about 2 ms, and a wake-up tens of microseconds on a busy machine). Dropped
+/// without [`WriterThread::finish`] (the reading thread failed), it still writes what it was
+/// sent and closes the log as a dropped [`LogWriter`] does, before the drop returns.
 struct WriterThread {
     ops: Option<Sender<Vec<Op>>>,
     /// The open step's `Op`s, not yet handed over.
     pending: Vec<Op>,
     free: Receiver<PositionsBuffer>,
     ready: Option<Receiver<()>>,
-    /// Tells the thread to create the log.
-    create: Option<Sender<()>>,
     /// Buffers made so far, and at most.
     made: usize,
     buffers: usize,
@@ -1076,10 +1096,9 @@ struct WriterThread {
 }
 
 impl WriterThread {
-    /// Starts the thread: it creates the acknowledgement publisher and the log, then waits
-    /// for `Op`s. [`WriterThread::ready`] waits for the start.
+    /// Starts the thread: it creates the log, then writes the `Op`s it is sent.
+    /// [`WriterThread::ready`] waits for the log.
     fn start(
-        prefix: &str,
         out: &Path,
         header: &LogHeader,
         options: WriterOptions,
@@ -1089,35 +1108,10 @@ impl WriterThread {
         let (ops_tx, ops_rx) = crossbeam::channel::bounded::<Vec<Op>>(QUEUED_STEPS);
         let (free_tx, free_rx) = crossbeam::channel::unbounded::<PositionsBuffer>();
         let (ready_tx, ready_rx) = crossbeam::channel::bounded::<()>(1);
-        let (create_tx, create_rx) = crossbeam::channel::bounded::<()>(1);
-        let (prefix, out, header) = (prefix.to_owned(), out.to_owned(), header.clone());
+        let (out, header) = (out.to_owned(), header.clone());
         let handle = std::thread::Builder::new()
             .name("swarm-rec-write".into())
             .spawn(move || -> Result<Option<u64>, RecordError> {
-                // iceoryx2's ports stay on the thread that made them.
-                let node = NodeBuilder::new()
-                    .create::<Svc>()
-                    .map_err(|e| fail("creating the recorder's writer node", e))?;
-                let (ack, to_coord) = from_recorder(&node, &prefix, false)?;
-                let acks = ack
-                    .publisher_builder()
-                    .create()
-                    .map_err(|e| fail("publishing acks", e))?;
-                let notifier = to_coord
-                    .notifier_builder()
-                    .create()
-                    .map_err(|e| fail("notifying the coordinator", e))?;
-                let ack = |step, finished| -> Result<(), RecordError> {
-                    acks.send_copy(RecAck { step, finished })
-                        .map_err(|e| fail("acknowledging", e))?;
-                    notifier
-                        .notify()
-                        .map_err(|e| fail("waking the coordinator", e))?;
-                    Ok(())
-                };
-                if create_rx.recv().is_err() {
-                    return Ok(None);
-                }
                 let mut writer = LogWriter::create(&out, &header, &options)?;
                 let _ = ready_tx.send(());
                 for op in ops_rx.into_iter().flatten() {
@@ -1135,15 +1129,8 @@ impl WriterThread {
                             ring,
                             positions,
                         } => writer.write_virtual(step, set, ring, &positions)?,
-                        Op::End(step) => {
-                            writer.end_step(step)?;
-                            ack(step, 0)?;
-                        }
-                        Op::Finish => {
-                            let summary = writer.finish()?;
-                            ack(u64::MAX, 1)?;
-                            return Ok(Some(summary.bytes));
-                        }
+                        Op::End(step) => writer.end_step(step)?,
+                        Op::Finish => return Ok(Some(writer.finish()?.bytes)),
                     }
                 }
                 Ok(None)
@@ -1155,22 +1142,13 @@ impl WriterThread {
             buffers,
             free: free_rx,
             ready: Some(ready_rx),
-            create: Some(create_tx),
             made: 0,
             handle: Some(handle),
         })
     }
 
-    /// Lets the thread create the log (it has made its ports meanwhile).
-    fn create_log(&mut self) {
-        if let Some(tx) = self.create.take() {
-            let _ = tx.send(());
-        }
-    }
-
-    /// Waits until the thread has its ports and the log (or failed making them).
+    /// Waits until the thread has created the log (or failed to).
     fn ready(&mut self) -> Result<(), RecordError> {
-        self.create_log();
         match self.ready.take().map(|r| r.recv()) {
             Some(Err(_)) => Err(self.failed()),
             _ => Ok(()),
@@ -1236,8 +1214,6 @@ impl WriterThread {
         // What was received is written, even without its step's end.
         self.hand_over();
         self.ops = None;
-        // A thread still waiting to create the log stops without one.
-        self.create = None;
         match self.handle.take() {
             Some(h) => h
                 .join()
