@@ -1,5 +1,7 @@
 //! Start-up cost of one history: milliseconds for `Rings::new` and `RingField::new` (which
-//! builds the fast sweep's `Plan`), at a few sizes, leader sets and laws.
+//! builds the fast sweep's `Plan`) over the whole lattice, and for `BlockCore::new` (what an
+//! agent builds: its rings, its band's field and its block order) of each agent of a 2-agent
+//! run, at a few sizes, leader sets and laws.
 //!
 //! ```text
 //! cargo run --release -p swarm-agents --example startup_bench [-- --sizes 256,1024 --reps 5]
@@ -12,8 +14,9 @@
 
 use std::collections::VecDeque;
 use std::time::Instant;
+use swarm_agents::band::BlockCore;
 use swarm_agents::fast::RingField;
-use swarm_agents::{Cell, Grid, Isa, Law, Rings};
+use swarm_agents::{Cell, Grid, Isa, Law, LeaderSpec, Motion, Rings, Scenario};
 
 /// Minimum wall milliseconds of `reps` runs of `f`; the last result.
 fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> (f64, T) {
@@ -126,9 +129,28 @@ fn main() -> Result<(), String> {
                 let (fw, field) = time(reps, || {
                     RingField::new(&grid, &rings, law, 0, all, Isa::detect())
                 });
+                let scenario = Scenario {
+                    size: n,
+                    law,
+                    leaders: vec![LeaderSpec {
+                        cells: set.clone(),
+                        motion: Motion::Uniform {
+                            speed: 0.01,
+                            dir: [1.0, 0.0],
+                            until: None,
+                        },
+                    }],
+                };
+                let block = |agent| {
+                    time(reps, || {
+                        BlockCore::new(&scenario, 2, agent).expect("two agents fit")
+                    })
+                    .0
+                };
+                let (b0, b1) = (block(0), block(1));
                 println!(
                     "n={n} leader={name} law={law_name} bfs_ms={bw:.2} rings_ms={rw:.2} \
-                     ringfield_ms={fw:.2} locations={}",
+                     ringfield_ms={fw:.2} locations={} block_of_2_ms={b0:.2},{b1:.2}",
                     field.locations()
                 );
             }
