@@ -15,7 +15,7 @@ pub enum RecordError {
         message: String,
     },
     /// The operating system refused a file operation.
-    #[error("{}: cannot {what}: {source}", .path.display())]
+    #[error("{}: cannot {what}", .path.display())]
     Io {
         /// The log file.
         path: PathBuf,
@@ -25,7 +25,7 @@ pub enum RecordError {
         source: std::io::Error,
     },
     /// The MCAP library reported an error (bad record, bad CRC, unsupported compression, ...).
-    #[error("{}: MCAP error while {what}: {source}", .path.display())]
+    #[error("{}: MCAP error while {what}", .path.display())]
     Mcap {
         /// The log file.
         path: PathBuf,

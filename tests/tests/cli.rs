@@ -260,6 +260,44 @@ motion = { kind = "uniform", speed = 0.01, direction = [1.0, -1.0] }
 }
 
 #[test]
+fn a_log_that_cannot_be_written_stops_the_run_with_the_systems_reason() {
+    // /dev/full opens, and every write to it fails with ENOSPC: the recorder (a process, or
+    // the coordinator itself) must name the file and the operating system's reason, and the
+    // run must fail.
+    if !std::path::Path::new("/dev/full").exists() {
+        return;
+    }
+    let dir = Scratch::new("dev-full");
+    let scene = dir.write("scene.toml", SCENE);
+    for recorder in ["process", "inline"] {
+        let out = swarm(&[
+            "run",
+            scene.to_str().unwrap(),
+            "--out",
+            "/dev/full",
+            "--recorder",
+            recorder,
+            "--agents",
+            "2",
+            "--transport",
+            "shm",
+        ]);
+        let err = text(&out.stderr);
+        assert!(!out.status.success(), "{recorder}: {err}");
+        assert!(
+            err.contains("/dev/full") && err.contains("No space left on device"),
+            "{recorder}: {err}"
+        );
+        // Each cause once.
+        assert_eq!(
+            err.matches("No space left on device").count(),
+            err.lines().filter(|l| l.contains("No space left")).count(),
+            "{recorder}: {err}"
+        );
+    }
+}
+
+#[test]
 fn verify_accepts_a_faithful_log_and_names_the_first_difference_in_a_tampered_one() {
     let dir = Scratch::new("verify");
     let scene = dir.write("scene.toml", SCENE);

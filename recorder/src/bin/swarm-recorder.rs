@@ -96,7 +96,17 @@ fn main() -> ExitCode {
     match run_recorder(&args) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("swarm-recorder: error: {e}");
+            // With its causes: the MCAP library's I/O error says only "I/O error from
+            // writing", and the operating system's reason ("No space left on device") is
+            // its cause.
+            let mut message = e.to_string();
+            let mut cause = std::error::Error::source(&e);
+            while let Some(c) = cause {
+                message.push_str(": ");
+                message.push_str(&c.to_string());
+                cause = c.source();
+            }
+            eprintln!("swarm-recorder: error: {message}");
             ExitCode::from(1)
         }
     }
