@@ -164,7 +164,7 @@ impl PositionsBuffer {
 pub(crate) struct CloudEncoder {
     data: Vec<u8>,
     out: Vec<u8>,
-    /// The position cloud of [`CloudEncoder::positions_with`].
+    /// The position cloud of [`CloudEncoder::positions`].
     positions: PositionsBuffer,
 }
 
@@ -172,29 +172,17 @@ pub(crate) struct CloudEncoder {
 const DATA_KEY: u8 = (6 << 3) | 2;
 
 impl CloudEncoder {
-    /// A `PointCloud` of interleaved `x, y` positions.
+    /// A `PointCloud` of interleaved `x, y` positions (copied into the encoder's buffer).
     pub(crate) fn positions(
         &mut self,
         log_time_ns: u64,
         frame_id: &str,
         positions: &[f64],
     ) -> Result<&[u8], String> {
-        self.positions_with(log_time_ns, frame_id, positions.len(), &mut |out| {
-            out.copy_from_slice(positions)
-        })
-    }
-
-    /// A `PointCloud` of `len` interleaved `x, y` positions written by `fill` straight into
-    /// the encoded message: no copy of the positions is made.
-    pub(crate) fn positions_with(
-        &mut self,
-        log_time_ns: u64,
-        frame_id: &str,
-        len: usize,
-        fill: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<&[u8], String> {
-        fill(self.positions.values_mut(len));
-        self.position_head(log_time_ns, frame_id, len)?;
+        self.positions
+            .values_mut(positions.len())
+            .copy_from_slice(positions);
+        self.position_head(log_time_ns, frame_id, positions.len())?;
         self.positions.message(&self.out)
     }
 
@@ -502,9 +490,7 @@ mod tests {
                 reference.encode(&mut expected).unwrap();
                 let mut enc = CloudEncoder::default();
                 let got = enc
-                    .positions_with(17_000_000_042, frame, len, &mut |out| {
-                        out.copy_from_slice(&positions)
-                    })
+                    .positions(17_000_000_042, frame, &positions)
                     .unwrap()
                     .to_vec();
                 assert_eq!(got, expected, "len {len}, frame {frame}");

@@ -124,6 +124,8 @@ pub struct LogWriter {
     options: WriterOptions,
     ids: ChannelIds,
     clouds: CloudEncoder,
+    /// The buffer of [`LogWriter::write_configuration_with`].
+    positions: PositionsBuffer,
     scratch: Vec<u8>,
     tallies: BTreeMap<&'static str, ChannelTally>,
     last_ended: Option<u64>,
@@ -281,6 +283,7 @@ impl LogWriter {
             options: options.clone(),
             ids,
             clouds: CloudEncoder::default(),
+            positions: PositionsBuffer::new(),
             scratch: Vec::new(),
             tallies: BTreeMap::new(),
             last_ended: None,
@@ -319,24 +322,12 @@ impl LogWriter {
         len: usize,
         fill: &mut dyn FnMut(&mut [f64]),
     ) -> Result<(), RecordError> {
-        const WHAT: &str = "configuration";
-        self.check_step(WHAT, step)?;
-        self.check_len(WHAT, step, len, self.header.configuration_len())?;
-        let t = self.log_time(step)?;
-        let data = self
-            .clouds
-            .positions_with(t, codec::FRAME_ID, len, fill)
-            .map_err(|reason| invalid(&self.path, WHAT, step, reason))?;
-        put(
-            &self.path,
-            &mut self.mcap,
-            &mut self.tallies,
-            &mut self.bytes_in_chunk,
-            (TOPIC_CONFIGURATION, self.ids.configuration),
-            step,
-            t,
-            data,
-        )
+        // The writer's own buffer, lent to the message.
+        let mut buf = std::mem::take(&mut self.positions);
+        fill(buf.values_mut(len));
+        let written = self.write_configuration_buffer(step, &mut buf);
+        self.positions = buf;
+        written
     }
 
     /// [`LogWriter::write_configuration`] of the positions in `buf`, encoded in place (the
