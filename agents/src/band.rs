@@ -691,16 +691,7 @@ pub const TILE: usize = 8;
 
 /// The true row-major index (`j * n + i`) of every cell of rings `a..b`, in ring order.
 fn row_major(grid: &Grid, rings: &Rings, a: usize, b: usize) -> Vec<u32> {
-    let (n, d) = (grid.size() as u32, grid.depth() as u32);
-    let rows = Divisor::new(grid.stride() as u32);
-    rings
-        .rings(a, b)
-        .iter()
-        .map(|&k| {
-            let (j, i) = rows.div_rem(k);
-            (j - d) * n + (i - d)
-        })
-        .collect()
+    grid.true_indices(rings.rings(a, b)).collect()
 }
 
 /// The tile order of cells whose `k`-th (in ring order) has row-major index `row_major[k]`:

@@ -73,6 +73,21 @@ impl Grid {
         ((index % s) as isize - d, (index / s) as isize - d)
     }
 
+    /// The row-major index (`j * size + i`) of each true cell given by its padded index,
+    /// without a division per cell (start-up converts every cell of a band).
+    pub fn true_indices<'a>(&self, padded: &'a [u32]) -> impl Iterator<Item = u32> + 'a {
+        let (n, d) = (self.size as u32, self.depth as u32);
+        let rows = Divisor::new(self.stride() as u32);
+        padded.iter().map(move |&p| {
+            let (j, i) = rows.div_rem(p);
+            debug_assert!(
+                j >= d && i >= d && j - d < n && i - d < n,
+                "{p} is not a true cell"
+            );
+            (j - d) * n + (i - d)
+        })
+    }
+
     /// Whether `(i, j)` is a true cell.
     #[inline]
     pub fn is_true(&self, i: isize, j: isize) -> bool {
@@ -127,7 +142,7 @@ impl Rings {
         // waiting for the last store.
         let mut counts = vec![0usize; rings + 2];
         for row in ring_of.chunks_exact(n) {
-            for_runs(row, |r, from, to| counts[r + 1] += to - from);
+            for_runs(row, |r, from, to| counts[r as usize + 1] += to - from);
         }
         for r in 1..counts.len() {
             counts[r] += counts[r - 1];
@@ -138,6 +153,7 @@ impl Rings {
         for (j, row) in ring_of.chunks_exact(n).enumerate() {
             let first = grid.index(0, j as isize) as u32;
             for_runs(row, |r, from, to| {
+                let r = r as usize;
                 let at = fill[r];
                 for (o, p) in order[at..at + to - from]
                     .iter_mut()
@@ -270,7 +286,7 @@ fn distances(grid: &Grid, set: &[Cell]) -> Result<Vec<u32>, ModelError> {
 
 /// Calls `f(value, from, to)` for every maximal run `row[from..to]` of one value, in order.
 #[inline]
-pub(crate) fn for_runs(row: &[u32], mut f: impl FnMut(usize, usize, usize)) {
+pub(crate) fn for_runs<T: Copy + PartialEq>(row: &[T], mut f: impl FnMut(T, usize, usize)) {
     let mut from = 0;
     while from < row.len() {
         let v = row[from];
@@ -278,7 +294,7 @@ pub(crate) fn for_runs(row: &[u32], mut f: impl FnMut(usize, usize, usize)) {
         while to < row.len() && row[to] == v {
             to += 1;
         }
-        f(v as usize, from, to);
+        f(v, from, to);
         from = to;
     }
 }

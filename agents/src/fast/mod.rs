@@ -29,7 +29,7 @@ mod simd;
 
 pub use simd::Isa;
 
-use crate::lattice::{Divisor, Grid, Rings};
+use crate::lattice::{Grid, Rings};
 use crate::law::Law;
 use plan::{Plan, Sums};
 use simd::RunFn;
@@ -93,20 +93,10 @@ impl RingField {
             Sums::Both => simd::select::<8, 16>(isa, t),
         });
         let c = law.coefficients();
-        // Every listed cell is a true cell: its row-major index from its padded one.
-        let (stride, d, n) = (
-            grid.stride() as u32,
-            grid.depth() as u32,
-            grid.size() as u32,
-        );
-        let rows = Divisor::new(stride);
+        // Every listed cell is a true cell.
         let primaries = |cells: &[u32]| -> Vec<u32> {
-            cells
-                .iter()
-                .map(|&p| {
-                    let (j, i) = rows.div_rem(p);
-                    plan.primary_of[((j - d) * n + (i - d)) as usize]
-                })
+            grid.true_indices(cells)
+                .map(|k| plan.primary_of[k as usize])
                 .collect()
         };
         let ring0 = if plan.available.0 == 0 {

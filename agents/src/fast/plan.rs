@@ -28,7 +28,7 @@
 //! a cell is 16 bytes, so columns that are equal modulo 4 share their 64-byte alignment across
 //! rows, and runs starting at a lattice edge start on a cache line.
 
-use crate::lattice::{Grid, Rings};
+use crate::lattice::{Grid, Rings, for_runs};
 use crate::law::{FIRST_OFFSETS, Law, SECOND_OFFSETS};
 
 /// Which neighbour sums a law uses (the same choice as `Kernel::ring_reference`).
@@ -252,7 +252,7 @@ impl Plan {
                 } else {
                     down.fill(1);
                 }
-                crate::lattice::for_runs(row, |_, from, to| {
+                for_runs(row, |_, from, to| {
                     horizontal[from..to].fill((to - from) as u32)
                 });
                 let cells = orientation[j * n..(j + 1) * n]
@@ -275,13 +275,7 @@ impl Plan {
         let mut layout = Layout::new(n + 2 * g, gi);
         for j in 0..ni {
             let row = &orientation[(j * ni) as usize..((j + 1) * ni) as usize];
-            let mut from = 0usize;
-            while from < n {
-                let o = row[from];
-                let mut to = from + 1;
-                while to < n && row[to] == o {
-                    to += 1;
-                }
+            for_runs(row, |o, from, to| {
                 let (i0, i1) = (from as i64, to as i64 - 1);
                 match o {
                     // Upright: lattice row j holds the run, rows j - g ..= j + g its neighbours.
@@ -298,8 +292,7 @@ impl Plan {
                     }
                     _ => {}
                 }
-                from = to;
-            }
+            });
         }
         // Cells set from outside (leaders, halo rings): stored where they are read, or upright.
         for j in 0..ni {
