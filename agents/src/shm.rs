@@ -106,6 +106,34 @@ fn err(context: impl Into<String>, e: impl Debug) -> LinkError {
     LinkError::transport(context, format!("{e:?}"))
 }
 
+/// Where a run's own services live when the iceoryx2 config leaves the root path at its
+/// default: on tmpfs. See [`run_config`].
+const RUN_ROOT: &str = "/dev/shm/iceoryx2-swarm/";
+
+/// The iceoryx2 config of a run's own nodes: the agents', the coordinator's and the recorder's
+/// (every node that uses a [`unique_prefix`] service), which must all use the same one.
+///
+/// It is iceoryx2's global config (its config file, if any, else the defaults) with the root
+/// path, where iceoryx2 keeps a file for every service and node, moved from the default
+/// `/tmp/iceoryx2/` to [`RUN_ROOT`] on tmpfs when `/dev/shm` exists and the config file did not
+/// choose a root path itself. iceoryx2 syncs each of those files to disk when it creates it
+/// (about 120 per run); on `/tmp` that was about half the start-up of an N = 256 run
+/// (47 ms against 24 ms on tmpfs, and 46 ms more per 100-step run including teardown). The
+/// services other programs look for (`swarm replay`'s, `--live-service`) stay on the global
+/// config, where those programs' default config finds them.
+pub fn run_config() -> &'static Config {
+    static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
+    CONFIG.get_or_init(|| {
+        let mut config = Config::global_config().clone();
+        let default_root = *Config::default().global.root_path();
+        let root = iceoryx2::prelude::Path::new(RUN_ROOT.as_bytes()).expect("a valid path");
+        if *config.global.root_path() == default_root && Path::new("/dev/shm").is_dir() {
+            config.global.set_root_path(&root);
+        }
+        config
+    })
+}
+
 /// A service-name prefix unique to this process and call: `swarm/<tag>-<pid>-<nanos>-<n>`.
 pub fn unique_prefix(tag: &str) -> String {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -428,6 +456,7 @@ impl ShmAgentLink {
         };
         let node_name = format!("swarm-agent-{k}");
         let node = NodeBuilder::new()
+            .config(run_config())
             .name(&NodeName::new(&node_name).map_err(|e| err(format!("node name {node_name}"), e))?)
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<Svc>()
@@ -944,6 +973,7 @@ impl ShmCoordinator {
         };
         // Creating a node removes the resources of dead nodes (a kill -9'd earlier run).
         let node = NodeBuilder::new()
+            .config(run_config())
             .name(&NodeName::new("swarm-coordinator").map_err(|e| err("node name", e))?)
             .create::<Svc>()
             .map_err(|e| err("creating the coordinator's iceoryx2 node", e))?;
@@ -1326,6 +1356,7 @@ impl BlockReader {
             halo_delay: opts.halo_delay as usize,
         };
         let node = NodeBuilder::new()
+            .config(run_config())
             .name(&NodeName::new("swarm-block-reader").map_err(|e| err("node name", e))?)
             .create::<Svc>()
             .map_err(|e| err("creating the block reader's iceoryx2 node", e))?;

@@ -669,3 +669,49 @@ fn an_outside_block_reader_assembles_what_the_engine_computes() {
         assert!(statuses.iter().all(|(_, st)| st.success()), "{statuses:?}");
     }
 }
+
+#[test]
+fn a_runs_services_live_under_the_run_config_and_go_with_it() {
+    // The run's own services are created under `run_config()` (on tmpfs where there is one,
+    // not in iceoryx2's default directory on disk), where every agent found them, and are
+    // removed when the coordinator is dropped.
+    use iceoryx2::prelude::*;
+    let _w = Watchdog::new("run config", Duration::from_secs(60));
+    let s = one_set(
+        Law::FNI,
+        (0, 0),
+        Motion::uniform(0.01, [1.0, 0.0], None).unwrap(),
+    );
+    let file = ScenarioFile::new(&s);
+    let opts = options(&file, 2, 1, true);
+    let name = ServiceName::new(&format!("{}/cmd", opts.prefix)).unwrap();
+    let exists = |config: &Config| {
+        ipc::Service::does_exist(&name, config, MessagingPattern::PublishSubscribe).unwrap()
+    };
+    let run = swarm_agents::shm::run_config();
+    let on_tmpfs = std::path::Path::new("/dev/shm").is_dir()
+        && *Config::global_config().global.root_path() == *Config::default().global.root_path();
+    assert_eq!(
+        run.global.root_path() != Config::global_config().global.root_path(),
+        on_tmpfs,
+        "the run config moves the root path exactly when /dev/shm exists and no config file chose one"
+    );
+    {
+        let mut link = ShmCoordinator::spawn(&opts).unwrap();
+        // Agents that report ready have opened the services.
+        let got = collect_run(&mut link, &s, 2, 3, 1).unwrap();
+        assert_eq!(got.len(), 3);
+        assert!(
+            exists(run),
+            "{name:?} under the run config while the run lives"
+        );
+        if on_tmpfs {
+            assert!(
+                !exists(Config::global_config()),
+                "{name:?} also under iceoryx2's default root"
+            );
+        }
+        link.shutdown(Duration::from_secs(10));
+    }
+    assert!(!exists(run), "{name:?} left behind after the run");
+}

@@ -60,7 +60,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use swarm_agents::band::Assembler;
-use swarm_agents::shm::{BlockReader, BlockReaderOptions, read_scenario_file};
+use swarm_agents::shm::{BlockReader, BlockReaderOptions, read_scenario_file, run_config};
 use swarm_agents::{EngineState, Grid};
 
 /// Steps that may be in flight between the coordinator and the recorder.
@@ -347,6 +347,7 @@ impl RecorderProcess {
     pub fn start(opts: &RecorderOptions) -> Result<RecorderProcess, RecordError> {
         set_log_level(LogLevel::Error);
         let node = NodeBuilder::new()
+            .config(run_config())
             .create::<Svc>()
             .map_err(|e| fail("creating the coordinator's recorder node", e))?;
         let sizing = Sizing {
@@ -845,6 +846,7 @@ pub fn run_recorder(args: &RecorderArgs) -> Result<u64, RecordError> {
         None => None,
     };
     let node = NodeBuilder::new()
+        .config(run_config())
         .create::<Svc>()
         .map_err(|e| fail("creating the recorder node", e))?;
     let (rec, to_rec) = to_recorder(&node, &args.prefix, Sizing { per_step }, false)?;
