@@ -47,6 +47,7 @@
 use crate::fast::{Gather, Isa, RingField};
 use crate::lattice::{Divisor, Grid, Rings};
 use crate::{ModelError, Scenario};
+use std::mem::MaybeUninit;
 
 /// The largest halo delay (steps) [`BlockCore::set_halo_delay`] accepts; transports size their
 /// buffers from the delay actually used, so this only bounds what they must be able to hold.
@@ -359,15 +360,29 @@ impl BlockCore {
     /// Every own cell of every history at the current step, in tile order (see the module
     /// docs).
     pub fn pack_block(&self, out: &mut [f64]) {
+        // SAFETY: `pack_block_uninit` writes only initialised values, so `out` stays
+        // initialised when viewed as `MaybeUninit` (same layout).
+        let view = unsafe { &mut *(out as *mut [f64] as *mut [MaybeUninit<f64>]) };
+        self.pack_block_uninit(view);
+    }
+
+    /// [`BlockCore::pack_block`] into a buffer that need not be initialised (a loaned
+    /// shared-memory sample, which then needs no zeroing: 16 MiB per step at N = 1024); returns
+    /// it initialised.
+    pub fn pack_block_uninit<'a>(&self, out: &'a mut [MaybeUninit<f64>]) -> &'a mut [f64] {
         let mut at = 0;
         for h in &self.histories {
             let c = h.rings.count(h.lo, h.hi);
             assert!(at + 2 * c <= out.len(), "output buffer of the wrong length");
             let (xs, ys) = out[at..at + 2 * c].split_at_mut(c);
+            // Writes all of `xs` and `ys`: the plan has one entry per cell of the band.
             h.field.gather(&h.block, xs, ys);
             at += 2 * c;
         }
         assert_eq!(at, out.len(), "output buffer of the wrong length");
+        // SAFETY: the histories' `xs`, `ys` tile `out` exactly (`at == out.len()`), and
+        // `RingField::gather` wrote every value of each.
+        unsafe { &mut *(out as *mut [MaybeUninit<f64>] as *mut [f64]) }
     }
 }
 

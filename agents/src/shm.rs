@@ -52,7 +52,7 @@
 
 use crate::band::{BlockCore, MAX_HALO_DELAY};
 use crate::motion::Motion;
-use crate::transport::{AgentLink, CoordinatorLink, LinkError};
+use crate::transport::{AgentLink, CoordinatorLink, FillFn, LinkError, is_same_slice};
 use crate::wire::{Done, SliceHeader, StepCmd, cmd};
 use crate::{Law, LeaderSpec, Scenario};
 use iceoryx2::port::listener::Listener;
@@ -67,6 +67,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubSer
 use std::collections::VecDeque;
 use std::fmt::{self, Debug, Write as _};
 use std::io;
+use std::mem::MaybeUninit;
 use std::os::unix::process::{CommandExt, parent_id};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -335,6 +336,29 @@ fn send_slice(
     *sample.user_header_mut() = header;
     let mut sample = sample.write_from_fn(|_| 0.0);
     f(sample.payload_mut());
+    sample
+        .send()
+        .map_err(|e| err(format!("sending {what}"), e))?;
+    Ok(())
+}
+
+/// [`send_slice`] with a [`FillFn`]: the loaned slice is written once, by `f`, not zeroed first.
+fn send_filled(
+    publisher: &SlicePub,
+    header: SliceHeader,
+    len: usize,
+    f: &mut FillFn<'_>,
+    what: &str,
+) -> Result<(), LinkError> {
+    let mut sample = publisher
+        .loan_slice_uninit(len)
+        .map_err(|e| err(format!("loaning {len} values for {what}"), e))?;
+    *sample.user_header_mut() = header;
+    let payload = sample.payload_mut();
+    let whole: *const [MaybeUninit<f64>] = payload;
+    assert!(is_same_slice(whole, f(payload)), "{what}: filled in place");
+    // SAFETY: `f` returned the whole payload as an initialised `&mut [f64]`.
+    let sample = unsafe { sample.assume_init() };
     sample
         .send()
         .map_err(|e| err(format!("sending {what}"), e))?;
@@ -847,16 +871,11 @@ impl AgentLink for ShmAgentLink {
         Ok(())
     }
 
-    fn send_block(
-        &mut self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<(), LinkError> {
+    fn send_block(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError> {
         let Some(publisher) = &self.block else {
             return Ok(());
         };
-        send_slice(publisher, self.header(step), len, f, "the block")?;
+        send_filled(publisher, self.header(step), len, f, "the block")?;
         self.wake_coord
             .notify()
             .map_err(|e| err("waking the coordinator", e))?;

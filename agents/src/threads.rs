@@ -5,10 +5,13 @@
 //! failed agent never leaves the others waiting.
 
 use crate::band::BlockCore;
-use crate::transport::{AgentLink, AgentTotals, CoordinatorLink, LinkError, run_agent};
+use crate::transport::{
+    AgentLink, AgentTotals, CoordinatorLink, FillFn, LinkError, is_same_slice, run_agent,
+};
 use crate::wire::{Done, StepCmd};
 use crate::{ModelError, Scenario};
 use crossbeam::channel::{Receiver, RecvTimeoutError, Sender, bounded, unbounded};
+use std::mem::MaybeUninit;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -56,6 +59,29 @@ impl Out {
         let mut buf = self.spare.try_recv().unwrap_or_default();
         buf.resize(len, 0.0);
         f(&mut buf);
+        self.pass(step, buf, what)
+    }
+
+    /// [`Out::send`] with a [`FillFn`]: a recycled buffer is not zeroed first.
+    fn send_filled(
+        &self,
+        step: u64,
+        len: usize,
+        f: &mut FillFn<'_>,
+        what: &str,
+    ) -> Result<(), LinkError> {
+        let mut buf = self.spare.try_recv().unwrap_or_default();
+        buf.clear();
+        buf.reserve(len);
+        let spare = &mut buf.spare_capacity_mut()[..len];
+        let whole: *const [MaybeUninit<f64>] = spare;
+        assert!(is_same_slice(whole, f(spare)), "{what}: filled in place");
+        // SAFETY: `f` returned the first `len` values of the spare capacity as initialised.
+        unsafe { buf.set_len(len) };
+        self.pass(step, buf, what)
+    }
+
+    fn pass(&self, step: u64, buf: Vec<f64>, what: &str) -> Result<(), LinkError> {
         self.tx
             .send((step, buf))
             .map_err(|_| LinkError::Cancelled)
@@ -164,14 +190,9 @@ impl AgentLink for ThreadLink {
             .expect("outer link")
             .send(step, len, f, "outer halo")
     }
-    fn send_block(
-        &mut self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<(), LinkError> {
+    fn send_block(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError> {
         match &self.blocks {
-            Some(out) => out.send(step, len, f, "block"),
+            Some(out) => out.send_filled(step, len, f, "block"),
             None => Ok(()),
         }
     }

@@ -6,7 +6,17 @@
 
 use crate::band::BlockCore;
 use crate::wire::{Done, StepCmd, cmd};
+use std::mem::MaybeUninit;
 use std::time::{Duration, Instant};
+
+/// Fills a buffer that need not be initialised and returns it, initialised
+/// ([`AgentLink::send_block`]).
+pub type FillFn<'c> = dyn for<'a> FnMut(&'a mut [MaybeUninit<f64>]) -> &'a mut [f64] + 'c;
+
+/// Whether `filled` is `buf` itself, initialised: what a [`FillFn`] must return.
+pub(crate) fn is_same_slice(buf: *const [MaybeUninit<f64>], filled: &[f64]) -> bool {
+    std::ptr::eq(buf as *const [f64], filled as *const [f64])
+}
 
 /// A transport failure, naming the peer where there is one.
 #[derive(Debug, thiserror::Error)]
@@ -79,13 +89,10 @@ pub trait AgentLink {
         len: usize,
         f: &mut dyn FnMut(&mut [f64]),
     ) -> Result<(), LinkError>;
-    /// Publishes this agent's block of `step` (`len` values) for the recorder.
-    fn send_block(
-        &mut self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<(), LinkError>;
+    /// Publishes this agent's block of `step` (`len` values) for the recorder. `f` fills a
+    /// buffer that need not be initialised and returns it initialised (the same memory: the
+    /// link checks), so that a loaned sample is written once, not zeroed first.
+    fn send_block(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError>;
     /// Reports a completed step.
     fn done(&mut self, done: Done) -> Result<(), LinkError>;
 }
@@ -146,7 +153,7 @@ pub fn run_agent(
         }
         if publish_blocks {
             let len = core.block_len();
-            link.send_block(step, len, &mut |out| core.pack_block(out))?;
+            link.send_block(step, len, &mut |out| core.pack_block_uninit(out))?;
         }
         let total = started.elapsed();
         let done = Done {

@@ -33,6 +33,7 @@ use crate::lattice::{Grid, Rings};
 use crate::law::Law;
 use plan::{Plan, Sums};
 use simd::RunFn;
+use std::mem::MaybeUninit;
 
 /// Which implementation of the ring sweep an engine uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -253,13 +254,14 @@ impl RingField {
         Gather(order.iter().map(|&k| locs[k as usize]).collect())
     }
 
-    /// The cells of `plan` (from [`RingField::gather_plan`] of this field) into `xs`, `ys`.
-    pub fn gather(&self, plan: &Gather, xs: &mut [f64], ys: &mut [f64]) {
+    /// The cells of `plan` (from [`RingField::gather_plan`] of this field) into `xs`, `ys`,
+    /// which need not be initialised: every value of both is written.
+    pub fn gather(&self, plan: &Gather, xs: &mut [MaybeUninit<f64>], ys: &mut [MaybeUninit<f64>]) {
         assert!(xs.len() == plan.0.len() && ys.len() == plan.0.len());
         let buf = as_f64(&self.buf);
         for ((&at, x), y) in plan.0.iter().zip(xs).zip(ys) {
-            *x = buf[2 * at as usize];
-            *y = buf[2 * at as usize + 1];
+            x.write(buf[2 * at as usize]);
+            y.write(buf[2 * at as usize + 1]);
         }
     }
 
