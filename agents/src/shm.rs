@@ -118,8 +118,8 @@ const RUN_ROOT: &str = "/dev/shm/iceoryx2-swarm/";
 /// path, where iceoryx2 keeps a file for every service and node, moved from the default
 /// `/tmp/iceoryx2/` to [`RUN_ROOT`] on tmpfs when `/dev/shm` exists and the config file did not
 /// choose a root path itself. iceoryx2 syncs each of those files to disk when it creates it
-/// (about 120 per run); on `/tmp` that was about half the start-up of an N = 256 run
-/// (47 ms against 24 ms on tmpfs, and 46 ms more per 100-step run including teardown). The
+/// (about 120 per run); on `/tmp` that was more than half the start-up of a recorded N = 256
+/// run (51 ms against 21 ms on tmpfs; `scripts/results/startup/tmpfs-root-6f5bf17.txt`). The
 /// services other programs look for (`swarm replay`'s, `--live-service`) stay on the global
 /// config, where those programs' default config finds them.
 pub fn run_config() -> &'static Config {
