@@ -40,6 +40,7 @@ use crate::lattice::{Grid, Rings};
 use crate::law::{FIRST_OFFSETS, Law, SECOND_OFFSETS};
 use crate::motion::Motion;
 use crate::{ModelError, Scenario};
+use std::mem::MaybeUninit;
 use std::ops::{Add, Mul, Sub};
 
 /// The number type a history's displacement field is held and computed in.
@@ -136,7 +137,7 @@ struct Truncated {
     /// that a ring's change costs one read of the field.
     known: [Vec<f64>; 2],
     /// A ring just computed, read back.
-    fresh: [Vec<f64>; 2],
+    fresh: [Vec<MaybeUninit<f64>>; 2],
     /// [`store_tracking`] compiled for the CPU.
     track: TrackFn,
 }
@@ -251,7 +252,7 @@ impl ApproxEngine {
                         Truncated {
                             field: RingField::new(&grid, &rings, law, 0, all, isa),
                             known: [vec![0.0; cells], vec![0.0; cells]],
-                            fresh: [vec![0.0; rings.widest()], vec![0.0; rings.widest()]],
+                            fresh: [0, 1].map(|_| vec![MaybeUninit::uninit(); rings.widest()]),
                             track: select_track(isa),
                             rings,
                             motion,
@@ -457,8 +458,8 @@ impl Truncated {
             field.compute_ring(r);
             let (a, b) = (self.rings.count(0, r), self.rings.count(0, r + 1));
             let [fx, fy] = &mut self.fresh;
-            let (fx, fy) = (&mut fx[..b - a], &mut fy[..b - a]);
-            field.get_rings(&self.rings, r, r + 1, fx, fy);
+            let (fx, fy) =
+                field.get_rings(&self.rings, r, r + 1, &mut fx[..b - a], &mut fy[..b - a]);
             let mut change = 0.0f64;
             for (known, fresh) in self.known.iter_mut().zip([&*fx, &*fy]) {
                 let track = self.track;

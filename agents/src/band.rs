@@ -44,7 +44,7 @@
 //! longer waits for its inner neighbour's step `m`, and neighbours may run up to `k + 1` steps
 //! apart. With `k = 0` this is the exact law above.
 
-use crate::fast::{Gather, Isa, RingField};
+use crate::fast::{Gather, Isa, RingField, assume_written};
 use crate::lattice::{Divisor, Grid, Rings};
 use crate::{ModelError, Scenario};
 use std::mem::MaybeUninit;
@@ -264,17 +264,47 @@ impl BlockCore {
         assert_eq!(at, msg.len(), "halo message of the wrong length");
     }
 
-    fn gather(&self, out: &mut [f64], span: impl Fn(&BandHistory) -> (usize, usize)) {
+    /// Every history's rings `span(h)` into `out`, set by set, `x` then `y`; returns `out`,
+    /// every value written. `out` need not be initialised (see [`crate::transport::FillFn`]).
+    fn gather<'a>(
+        &self,
+        out: &'a mut [MaybeUninit<f64>],
+        span: impl Fn(&BandHistory) -> (usize, usize),
+    ) -> &'a mut [f64] {
+        self.gather_with(
+            out,
+            |h| {
+                let (a, b) = span(h);
+                h.rings.count(a, b)
+            },
+            |h, xs, ys| {
+                let (a, b) = span(h);
+                h.field.get_rings(&h.rings, a, b, xs, ys);
+            },
+        )
+    }
+
+    /// Cuts `out` into each history's `x` and `y` parts (`count(h)` values each) and lets
+    /// `fill` write both, every value (its callers pass `RingField::get_rings` or
+    /// `RingField::gather`, which do); returns `out`, initialised.
+    fn gather_with<'a>(
+        &self,
+        out: &'a mut [MaybeUninit<f64>],
+        count: impl Fn(&BandHistory) -> usize,
+        fill: impl Fn(&BandHistory, &mut [MaybeUninit<f64>], &mut [MaybeUninit<f64>]),
+    ) -> &'a mut [f64] {
         let mut at = 0;
         for h in &self.histories {
-            let (a, b) = span(h);
-            let c = h.rings.count(a, b);
+            let c = count(h);
             assert!(at + 2 * c <= out.len(), "output buffer of the wrong length");
             let (xs, ys) = out[at..at + 2 * c].split_at_mut(c);
-            h.field.get_rings(&h.rings, a, b, xs, ys);
+            fill(h, xs, ys);
             at += 2 * c;
         }
         assert_eq!(at, out.len(), "output buffer of the wrong length");
+        // SAFETY: the histories' parts tile `out` (`at == out.len()`), and `fill` wrote every
+        // value of each (above).
+        unsafe { assume_written(out) }
     }
 
     /// Stores the outer neighbour's inner rings of step `m - 1` (`m - 1 - k` with a halo delay).
@@ -325,12 +355,15 @@ impl BlockCore {
         self.compute(|h, d| (h.lo + d, h.hi));
     }
 
-    /// The first `g` own rings of step `m`, for the inner neighbour (length: its `outer_len`).
-    pub fn pack_inner(&self, out: &mut [f64]) {
+    /// The first `g` own rings of step `m`, for the inner neighbour (length: its `outer_len`),
+    /// into `out` (which need not be initialised); returns `out`, every value written.
+    pub fn pack_inner<'a>(&self, out: &'a mut [MaybeUninit<f64>]) -> &'a mut [f64] {
         if !self.has_inner() {
-            return;
+            assert!(out.is_empty(), "agent 0 sends no inner rings");
+            // SAFETY: an empty slice has no value to write.
+            return unsafe { assume_written(out) };
         }
-        self.gather(out, |h| self.head(h));
+        self.gather(out, |h| self.head(h))
     }
 
     /// Length (f64s) of [`BlockCore::pack_inner`]; 0 for agent 0.
@@ -341,12 +374,15 @@ impl BlockCore {
         self.len_of(|h| self.head(h))
     }
 
-    /// The last `g` own rings of step `m`, for the outer neighbour (length: its `inner_len`).
-    pub fn pack_outer(&self, out: &mut [f64]) {
+    /// The last `g` own rings of step `m`, for the outer neighbour (length: its `inner_len`),
+    /// into `out` (which need not be initialised); returns `out`, every value written.
+    pub fn pack_outer<'a>(&self, out: &'a mut [MaybeUninit<f64>]) -> &'a mut [f64] {
         if !self.has_outer() {
-            return;
+            assert!(out.is_empty(), "the last agent sends no outer rings");
+            // SAFETY: an empty slice has no value to write.
+            return unsafe { assume_written(out) };
         }
-        self.gather(out, |h| self.tail(h));
+        self.gather(out, |h| self.tail(h))
     }
 
     /// Length (f64s) of [`BlockCore::pack_outer`]; 0 for the last agent.
@@ -359,30 +395,17 @@ impl BlockCore {
 
     /// Every own cell of every history at the current step, in tile order (see the module
     /// docs).
-    pub fn pack_block(&self, out: &mut [f64]) {
-        // SAFETY: `pack_block_uninit` writes only initialised values, so `out` stays
-        // initialised when viewed as `MaybeUninit` (same layout).
-        let view = unsafe { &mut *(out as *mut [f64] as *mut [MaybeUninit<f64>]) };
-        self.pack_block_uninit(view);
-    }
-
-    /// [`BlockCore::pack_block`] into a buffer that need not be initialised (a loaned
-    /// shared-memory sample, which then needs no zeroing: 16 MiB per step at N = 1024); returns
-    /// it initialised.
-    pub fn pack_block_uninit<'a>(&self, out: &'a mut [MaybeUninit<f64>]) -> &'a mut [f64] {
-        let mut at = 0;
-        for h in &self.histories {
-            let c = h.rings.count(h.lo, h.hi);
-            assert!(at + 2 * c <= out.len(), "output buffer of the wrong length");
-            let (xs, ys) = out[at..at + 2 * c].split_at_mut(c);
-            // Writes all of `xs` and `ys`: the plan has one entry per cell of the band.
-            h.field.gather(&h.block, xs, ys);
-            at += 2 * c;
-        }
-        assert_eq!(at, out.len(), "output buffer of the wrong length");
-        // SAFETY: the histories' `xs`, `ys` tile `out` exactly (`at == out.len()`), and
-        // `RingField::gather` wrote every value of each.
-        unsafe { &mut *(out as *mut [MaybeUninit<f64>] as *mut [f64]) }
+    /// Into `out`, which need not be initialised (a loaned shared-memory sample is then
+    /// written once, not zeroed first: 16 MiB per step at N = 1024); returns `out`, every value
+    /// written.
+    pub fn pack_block<'a>(&self, out: &'a mut [MaybeUninit<f64>]) -> &'a mut [f64] {
+        self.gather_with(
+            out,
+            |h| h.rings.count(h.lo, h.hi),
+            |h, xs, ys| {
+                h.field.gather(&h.block, xs, ys);
+            },
+        )
     }
 }
 

@@ -322,28 +322,9 @@ fn slice_subscriber(
         .map_err(|e| err(format!("subscriber on {name}"), e))
 }
 
-/// Loans a slice of `len` values, zeroes it, lets `f` fill it, stamps it and sends it.
+/// Loans a slice of `len` values, lets `f` fill it (it is written once, by `f`, not zeroed
+/// first), stamps it and sends it.
 fn send_slice(
-    publisher: &SlicePub,
-    header: SliceHeader,
-    len: usize,
-    f: &mut dyn FnMut(&mut [f64]),
-    what: &str,
-) -> Result<(), LinkError> {
-    let mut sample = publisher
-        .loan_slice_uninit(len)
-        .map_err(|e| err(format!("loaning {len} values for {what}"), e))?;
-    *sample.user_header_mut() = header;
-    let mut sample = sample.write_from_fn(|_| 0.0);
-    f(sample.payload_mut());
-    sample
-        .send()
-        .map_err(|e| err(format!("sending {what}"), e))?;
-    Ok(())
-}
-
-/// [`send_slice`] with a [`FillFn`]: the loaned slice is written once, by `f`, not zeroed first.
-fn send_filled(
     publisher: &SlicePub,
     header: SliceHeader,
     len: usize,
@@ -839,12 +820,7 @@ impl AgentLink for ShmAgentLink {
         self.recv_halo(false, step, f)
     }
 
-    fn send_inner(
-        &mut self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<(), LinkError> {
+    fn send_inner(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError> {
         let publisher = self.to_inner.as_ref().expect("an inner neighbour");
         send_slice(publisher, self.header(step), len, f, "the inner halo")?;
         self.wake_inner
@@ -855,12 +831,7 @@ impl AgentLink for ShmAgentLink {
         Ok(())
     }
 
-    fn send_outer(
-        &mut self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<(), LinkError> {
+    fn send_outer(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError> {
         let publisher = self.to_outer.as_ref().expect("an outer neighbour");
         send_slice(publisher, self.header(step), len, f, "the outer halo")?;
         self.wake_outer
@@ -875,7 +846,7 @@ impl AgentLink for ShmAgentLink {
         let Some(publisher) = &self.block else {
             return Ok(());
         };
-        send_filled(publisher, self.header(step), len, f, "the block")?;
+        send_slice(publisher, self.header(step), len, f, "the block")?;
         self.wake_coord
             .notify()
             .map_err(|e| err("waking the coordinator", e))?;

@@ -49,27 +49,8 @@ fn pair(depth: usize, peer: String) -> (Out, In) {
 }
 
 impl Out {
-    fn send(
-        &self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-        what: &str,
-    ) -> Result<(), LinkError> {
-        let mut buf = self.spare.try_recv().unwrap_or_default();
-        buf.resize(len, 0.0);
-        f(&mut buf);
-        self.pass(step, buf, what)
-    }
-
-    /// [`Out::send`] with a [`FillFn`]: a recycled buffer is not zeroed first.
-    fn send_filled(
-        &self,
-        step: u64,
-        len: usize,
-        f: &mut FillFn<'_>,
-        what: &str,
-    ) -> Result<(), LinkError> {
+    /// Sends `len` values filled by `f` into a recycled buffer (not zeroed first).
+    fn send(&self, step: u64, len: usize, f: &mut FillFn<'_>, what: &str) -> Result<(), LinkError> {
         let mut buf = self.spare.try_recv().unwrap_or_default();
         buf.clear();
         buf.reserve(len);
@@ -78,10 +59,6 @@ impl Out {
         assert!(is_same_slice(whole, f(spare)), "{what}: filled in place");
         // SAFETY: `f` returned the first `len` values of the spare capacity as initialised.
         unsafe { buf.set_len(len) };
-        self.pass(step, buf, what)
-    }
-
-    fn pass(&self, step: u64, buf: Vec<f64>, what: &str) -> Result<(), LinkError> {
         self.tx
             .send((step, buf))
             .map_err(|_| LinkError::Cancelled)
@@ -168,23 +145,13 @@ impl AgentLink for ThreadLink {
             .expect("outer link")
             .recv_or_lost(step, f, "outer halo")
     }
-    fn send_inner(
-        &mut self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<(), LinkError> {
+    fn send_inner(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError> {
         self.to_inner
             .as_ref()
             .expect("inner link")
             .send(step, len, f, "inner halo")
     }
-    fn send_outer(
-        &mut self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<(), LinkError> {
+    fn send_outer(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError> {
         self.to_outer
             .as_ref()
             .expect("outer link")
@@ -192,7 +159,7 @@ impl AgentLink for ThreadLink {
     }
     fn send_block(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError> {
         match &self.blocks {
-            Some(out) => out.send_filled(step, len, f, "block"),
+            Some(out) => out.send(step, len, f, "block"),
             None => Ok(()),
         }
     }

@@ -9,8 +9,8 @@ use crate::wire::{Done, StepCmd, cmd};
 use std::mem::MaybeUninit;
 use std::time::{Duration, Instant};
 
-/// Fills a buffer that need not be initialised and returns it, initialised
-/// ([`AgentLink::send_block`]).
+/// Fills a buffer that need not be initialised and returns it, initialised (every
+/// [`AgentLink`] send).
 pub type FillFn<'c> = dyn for<'a> FnMut(&'a mut [MaybeUninit<f64>]) -> &'a mut [f64] + 'c;
 
 /// Whether `filled` is `buf` itself, initialised: what a [`FillFn`] must return.
@@ -75,23 +75,14 @@ pub trait AgentLink {
     fn recv_inner(&mut self, step: u64, f: &mut dyn FnMut(&[f64])) -> Result<(), LinkError>;
     /// Receives the outer neighbour's inner rings of `step`.
     fn recv_outer(&mut self, step: u64, f: &mut dyn FnMut(&[f64])) -> Result<(), LinkError>;
+    // Every send lets `f` fill the outgoing buffer of `len` values, which need not be
+    // initialised, and `f` returns it initialised (the same memory: the link checks), so that
+    // a loaned sample is written once, not zeroed first.
     /// Sends this agent's inner rings of `step` (`len` values) to the inner neighbour.
-    fn send_inner(
-        &mut self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<(), LinkError>;
+    fn send_inner(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError>;
     /// Sends this agent's outer rings of `step` (`len` values) to the outer neighbour.
-    fn send_outer(
-        &mut self,
-        step: u64,
-        len: usize,
-        f: &mut dyn FnMut(&mut [f64]),
-    ) -> Result<(), LinkError>;
-    /// Publishes this agent's block of `step` (`len` values) for the recorder. `f` fills a
-    /// buffer that need not be initialised and returns it initialised (the same memory: the
-    /// link checks), so that a loaned sample is written once, not zeroed first.
+    fn send_outer(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError>;
+    /// Publishes this agent's block of `step` (`len` values) for the recorder.
     fn send_block(&mut self, step: u64, len: usize, f: &mut FillFn<'_>) -> Result<(), LinkError>;
     /// Reports a completed step.
     fn done(&mut self, done: Done) -> Result<(), LinkError>;
@@ -153,7 +144,7 @@ pub fn run_agent(
         }
         if publish_blocks {
             let len = core.block_len();
-            link.send_block(step, len, &mut |out| core.pack_block_uninit(out))?;
+            link.send_block(step, len, &mut |out| core.pack_block(out))?;
         }
         let total = started.elapsed();
         let done = Done {

@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{engine_run, scenario_strategy};
+use common::{engine_run, packed, scenario_strategy};
 use proptest::prelude::*;
 use swarm_agents::band::{Assembler, BlockCore};
 use swarm_agents::{Engine, Scenario};
@@ -52,11 +52,10 @@ fn banded_run_with_states(
                 core.apply_inner(&tails[k - 1]);
             }
             core.compute_head();
-            core.pack_inner(&mut heads[k]);
+            heads[k] = packed(core.pack_inner_len(), |out| core.pack_inner(out));
             core.compute_tail();
-            core.pack_outer(&mut tails[k]);
-            let mut block = vec![0.0; core.block_len()];
-            core.pack_block(&mut block);
+            tails[k] = packed(core.pack_outer_len(), |out| core.pack_outer(out));
+            let block = packed(core.block_len(), |out| core.pack_block(out));
             asm.apply_block(k, &block);
             blocks.push(block);
         }

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{law_strategy, motion_strategy, shape_cells, uniform};
+use common::{law_strategy, motion_strategy, packed, shape_cells, uniform};
 use proptest::prelude::*;
 use swarm_agents::band::{Assembler, BlockCore};
 use swarm_agents::{Engine, Isa, Law, LeaderSpec, Motion, Scenario, SweepPath};
@@ -204,11 +204,10 @@ fn banded_against_reference(
                 core.apply_inner(&tails[k - 1]);
             }
             core.compute_head();
-            core.pack_inner(&mut heads[k]);
+            heads[k] = packed(core.pack_inner_len(), |out| core.pack_inner(out));
             core.compute_tail();
-            core.pack_outer(&mut tails[k]);
-            let mut block = vec![0.0; core.block_len()];
-            core.pack_block(&mut block);
+            tails[k] = packed(core.pack_outer_len(), |out| core.pack_outer(out));
+            let block = packed(core.block_len(), |out| core.pack_block(out));
             asm.apply_block(k, &block);
         }
         reference.advance();

@@ -35,6 +35,33 @@ use plan::{Plan, Sums};
 use simd::RunFn;
 use std::mem::MaybeUninit;
 
+/// Location `locs[k]`'s `x` and `y` into `xs[k]`, `ys[k]`, for every `k`; returns both, now
+/// initialised. The outputs need not be initialised: they are often loaned shared-memory
+/// samples, which are then written once rather than zeroed first.
+fn gather_pairs<'x, 'y>(
+    buf: &[f64],
+    locs: &[u32],
+    xs: &'x mut [MaybeUninit<f64>],
+    ys: &'y mut [MaybeUninit<f64>],
+) -> (&'x mut [f64], &'y mut [f64]) {
+    assert!(xs.len() == locs.len() && ys.len() == locs.len());
+    for ((&at, x), y) in locs.iter().zip(&mut *xs).zip(&mut *ys) {
+        x.write(buf[2 * at as usize]);
+        y.write(buf[2 * at as usize + 1]);
+    }
+    // SAFETY: the loop wrote every value of both (their lengths equal `locs.len()`).
+    unsafe { (assume_written(xs), assume_written(ys)) }
+}
+
+/// `values` as initialised.
+///
+/// # Safety
+/// Every value of `values` has been written.
+pub(crate) unsafe fn assume_written(values: &mut [MaybeUninit<f64>]) -> &mut [f64] {
+    // SAFETY: same layout; initialised by the caller's guarantee.
+    unsafe { &mut *(values as *mut [MaybeUninit<f64>] as *mut [f64]) }
+}
+
 /// Which implementation of the ring sweep an engine uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SweepPath {
@@ -230,15 +257,21 @@ impl RingField {
         }
     }
 
-    /// Rings `a..b` into `xs`, `ys` in ring order.
-    pub fn get_rings(&self, rings: &Rings, a: usize, b: usize, xs: &mut [f64], ys: &mut [f64]) {
-        let locs = &self.order_loc[self.locations_of(rings, a, b)];
-        assert!(xs.len() == locs.len() && ys.len() == locs.len());
-        let buf = as_f64(&self.buf);
-        for ((&at, x), y) in locs.iter().zip(xs).zip(ys) {
-            *x = buf[2 * at as usize];
-            *y = buf[2 * at as usize + 1];
-        }
+    /// Rings `a..b` into `xs`, `ys` in ring order; returns them, every value written.
+    pub fn get_rings<'x, 'y>(
+        &self,
+        rings: &Rings,
+        a: usize,
+        b: usize,
+        xs: &'x mut [MaybeUninit<f64>],
+        ys: &'y mut [MaybeUninit<f64>],
+    ) -> (&'x mut [f64], &'y mut [f64]) {
+        gather_pairs(
+            as_f64(&self.buf),
+            &self.order_loc[self.locations_of(rings, a, b)],
+            xs,
+            ys,
+        )
     }
 
     /// A gather of rings `a..b` in another order: the `p`-th value [`RingField::gather`]
@@ -254,15 +287,15 @@ impl RingField {
         Gather(order.iter().map(|&k| locs[k as usize]).collect())
     }
 
-    /// The cells of `plan` (from [`RingField::gather_plan`] of this field) into `xs`, `ys`,
-    /// which need not be initialised: every value of both is written.
-    pub fn gather(&self, plan: &Gather, xs: &mut [MaybeUninit<f64>], ys: &mut [MaybeUninit<f64>]) {
-        assert!(xs.len() == plan.0.len() && ys.len() == plan.0.len());
-        let buf = as_f64(&self.buf);
-        for ((&at, x), y) in plan.0.iter().zip(xs).zip(ys) {
-            x.write(buf[2 * at as usize]);
-            y.write(buf[2 * at as usize + 1]);
-        }
+    /// The cells of `plan` (from [`RingField::gather_plan`] of this field) into `xs`, `ys`;
+    /// returns them, every value written.
+    pub fn gather<'x, 'y>(
+        &self,
+        plan: &Gather,
+        xs: &'x mut [MaybeUninit<f64>],
+        ys: &'y mut [MaybeUninit<f64>],
+    ) -> (&'x mut [f64], &'y mut [f64]) {
+        gather_pairs(as_f64(&self.buf), &plan.0, xs, ys)
     }
 
     /// Where the primary locations of rings `a..b` (stored rings of `rings`, the rings this

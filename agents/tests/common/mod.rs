@@ -355,3 +355,20 @@ impl Watchdog {
         Watchdog { _done: tx }
     }
 }
+
+/// The values a pack function (`BlockCore::pack_inner`, `pack_outer`, `pack_block`) writes
+/// into a fresh buffer of `len`.
+#[allow(dead_code)]
+pub fn packed(
+    len: usize,
+    pack: impl for<'a> FnOnce(&'a mut [std::mem::MaybeUninit<f64>]) -> &'a mut [f64],
+) -> Vec<f64> {
+    let mut buf = vec![std::mem::MaybeUninit::uninit(); len];
+    let values = pack(&mut buf);
+    assert_eq!(
+        values.len(),
+        len,
+        "the pack function filled the whole buffer"
+    );
+    values.to_vec()
+}
