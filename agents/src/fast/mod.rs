@@ -398,7 +398,7 @@ pub struct Gather(Vec<u32>);
 struct Line([f64; 8]);
 
 /// Lines of padding before and after a field's values: the AVX-512 kernel reads whole vectors
-/// up to 3 lines beyond a run's cells (never storing there).
+/// up to 2 lines before and 3 lines beyond a run's cells (never storing there).
 const PAD: usize = 4;
 
 /// Zeroed storage for `values` `f64`s, padded.

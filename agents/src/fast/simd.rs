@@ -8,8 +8,8 @@
 //! gives the reference path's bits.
 //!
 //! Variants, chosen at run time: AVX-512 through `std::arch` when the CPU has it (all loads
-//! for first neighbours; aligned row vectors and shifts for laws with second neighbours, see
-//! `avx512_rows`), else AVX2 through `std::arch` (shared loads, adds split between the add and
+//! for first neighbours; aligned row vectors, shifts and loads for laws with second
+//! neighbours, see `avx512_rows`), else AVX2 through `std::arch` (shared loads, adds split between the add and
 //! multiply-add units, see `avx2_fma`), else a portable version the compiler vectorises for
 //! whatever the build targets.
 
@@ -411,15 +411,20 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
 /// The AVX-512 kernel for laws with second neighbours (5 rows). Each storage row is placed
 /// so that equal columns share their 64-byte alignment across rows (see `plan`), so the kernel
 /// walks whole aligned vectors of 4 cells (the first and last masked), two per iteration, and
-/// reads every neighbour row as aligned vectors `B` (this one) and `C` (the next). A slot
-/// `dx = 0` along the row is `B`, `dx > 0` is `B` shifted by `dx` cells from `C` (`valignq`;
-/// the compiler may turn this back into an unaligned load, which measured the same here),
-/// `dx < 0` an unaligned load. Each lane still adds its slots in order. Measured side by side,
-/// this is about 1.15x faster than the all-loads kernel for MI; for FNI it is not, so FNI uses
-/// [`avx512_loads`].
+/// reads the neighbour rows as aligned vectors `A` (the previous one), `B` (this one) and `C`
+/// (the next). A slot `dx = 0` along the row is `B`. Any other slot is either `B` shifted by
+/// `dx` cells, taking lanes from `C` or `A` (`valignq`, or another shuffle the compiler picks),
+/// or an unaligned load, which on this layout always crosses a cache line (a cell is 16 bytes).
+/// Shuffles compete with the adds for the vector ports, split loads for the load ports, so
+/// the two are mixed: rows `dy != 0` shift, the run's own row `dy = 0` loads (which also keeps
+/// that row's vectors out of the registers). Measured side by side (`kernel_bench`, session 9,
+/// `scripts/results/kernel/rows-rule-ab.txt`), this is 1.12-1.20x faster than shifting every
+/// `dx > 0` and loading every `dx < 0`, for SNI and MI, at N = 256 and 1024; all shifts or
+/// other mixes were slower. For FNI a loads-only kernel is faster still ([`avx512_loads`]).
+/// Each lane still adds its slots in order, so the choice never changes a bit.
 ///
-/// The row vectors read up to 3 lines beyond a row's needed cells: the field and scratch are
-/// padded by that much, and only the run's own lanes are ever stored.
+/// The row vectors read up to 2 lines before and 3 lines beyond a row's needed cells: the
+/// field and scratch are padded by more, and only the run's own lanes are ever stored.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
@@ -457,12 +462,19 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
         let (lo, hi) = ((-t).clamp(0, 8), (n - t).clamp(0, 8));
         ((0xffu16 << lo) & !(0xffu16 << hi)) as __mmask8
     };
-    let shift = |di: isize, b: __m512d, c: __m512d| {
-        let (b, c) = (_mm512_castpd_si512(b), _mm512_castpd_si512(c));
-        _mm512_castsi512_pd(if di == 1 {
-            _mm512_alignr_epi64::<2>(c, b)
-        } else {
-            _mm512_alignr_epi64::<4>(c, b)
+    // Vector `b` shifted by `di` cells: from `c` (the next vector) or `a` (the previous one).
+    let shift = |di: isize, a: __m512d, b: __m512d, c: __m512d| {
+        let (a, b, c) = (
+            _mm512_castpd_si512(a),
+            _mm512_castpd_si512(b),
+            _mm512_castpd_si512(c),
+        );
+        _mm512_castsi512_pd(match di {
+            1 => _mm512_alignr_epi64::<2>(c, b),
+            2 => _mm512_alignr_epi64::<4>(c, b),
+            -1 => _mm512_alignr_epi64::<6>(b, a),
+            -2 => _mm512_alignr_epi64::<4>(b, a),
+            _ => unreachable!("slots reach 2 cells"),
         })
     };
     // SAFETY (all loads and stores below): the caller's ranges, widened to whole vectors
@@ -472,22 +484,23 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
         // Start on the line holding `out`, so every vector below is aligned.
         let mut t = -((((out as usize) >> 3) & 7) as isize);
         // Vectors per iteration: two sums per vector (first and second neighbours) in flight
-        // each, with five rows of three vectors, fill the registers.
+        // each, with four rows of four vectors, fill the registers.
         const V: usize = 2;
         let vs = V;
-        // w[v][r]: row r's vector at t + 8 v, for v = 0 ..= vs.
-        let mut w = [[_mm512_setzero_pd(); 5]; V + 1];
-        for (r, x) in w[0].iter_mut().enumerate().take(nrows) {
-            *x = load(r, t);
+        // w[v][r]: row r's vector at t + 8 (v - 1), for v = 0 ..= vs + 1.
+        let mut w = [[_mm512_setzero_pd(); 5]; V + 2];
+        for r in 0..nrows {
+            w[0][r] = load(r, t - 8);
+            w[1][r] = load(r, t);
         }
         let mut pending = [(0isize, _mm512_setzero_pd()); V];
         let mut held = 0;
         while t < n {
             // Indexed (not iterated) so that `w` stays in registers.
             #[allow(clippy::needless_range_loop)]
-            for v in 1..=vs {
+            for v in 2..=vs + 1 {
                 for r in 0..nrows {
-                    w[v][r] = load(r, t + 8 * v as isize);
+                    w[v][r] = load(r, t + 8 * (v as isize - 1));
                 }
             }
             let (mut s1, mut s2) = ([_mm512_setzero_pd(); V], [_mm512_setzero_pd(); V]);
@@ -500,10 +513,12 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
                         let r = (dy + g) as usize;
                         let s = if $k < F { &mut s1 } else { &mut s2 };
                         for v in 0..vs {
-                            let q = match dx {
-                                0 => w[v][r],
-                                1 | 2 => shift(dx, w[v][r], w[v + 1][r]),
-                                _ => load(r, t + 8 * v as isize + 2 * dx),
+                            let q = if dx == 0 {
+                                w[v + 1][r]
+                            } else if dy != 0 {
+                                shift(dx, w[v][r], w[v + 1][r], w[v + 2][r])
+                            } else {
+                                load(r, t + 8 * v as isize + 2 * dx)
                             };
                             s[v] = _mm512_add_pd(s[v], q);
                         }
@@ -524,6 +539,7 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
                 }
             }
             w[0] = w[vs];
+            w[1] = w[vs + 1];
             t += 8 * vs as isize;
         }
         for &(at, x) in &pending[..held] {
