@@ -489,9 +489,9 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
         let vs = V;
         // w[v][r]: row r's vector at t + 8 (v - 1), for v = 0 ..= vs + 1.
         let mut w = [[_mm512_setzero_pd(); 5]; V + 2];
+        #[allow(clippy::needless_range_loop)]
         for r in 0..nrows {
-            w[0][r] = load(r, t - 8);
-            w[1][r] = load(r, t);
+            (w[0][r], w[1][r]) = (load(r, t - 8), load(r, t));
         }
         let mut pending = [(0isize, _mm512_setzero_pd()); V];
         let mut held = 0;
