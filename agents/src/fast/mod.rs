@@ -398,8 +398,8 @@ pub struct Gather(Vec<u32>);
 struct Line([f64; 8]);
 
 /// Lines of padding before and after a field's values: the AVX-512 kernel reads whole vectors
-/// up to 2 lines before and 3 lines beyond a run's cells (never storing there).
-const PAD: usize = 4;
+/// up to 2 lines before and 5 lines beyond a run's cells (never storing there).
+const PAD: usize = 6;
 
 /// Zeroed storage for `values` `f64`s, padded.
 fn lines(values: usize) -> Vec<Line> {

@@ -7,9 +7,8 @@
 //! (the AVX2 kernel's multiply-adds only add, `s * 1 + q`, see `avx2_fma`), so every variant
 //! gives the reference path's bits.
 //!
-//! Variants, chosen at run time: AVX-512 through `std::arch` when the CPU has it (all loads
-//! for first neighbours; aligned row vectors, shifts and loads for laws with second
-//! neighbours, see `avx512_rows`), else AVX2 through `std::arch` (shared loads, adds split between the add and
+//! Variants, chosen at run time: AVX-512 through `std::arch` when the CPU has it (aligned row
+//! vectors, shifts and loads, see `avx512_rows`), else AVX2 through `std::arch` (shared loads, adds split between the add and
 //! multiply-add units, see `avx2_fma`), else a portable version the compiler vectorises for
 //! whatever the build targets.
 
@@ -72,9 +71,6 @@ impl Isa {
 pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool) -> RunFn {
     assert!(isa.available(), "{isa:?} is not available on this CPU");
     match isa {
-        // First neighbours only: 3 rows, shifts do not pay (measured); all loads.
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 if S == 0 => avx512_loads::<F, S>,
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 if transposed => avx512_rows::<F, S, true>,
         #[cfg(target_arch = "x86_64")]
@@ -408,23 +404,31 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
     }
 }
 
-/// The AVX-512 kernel for laws with second neighbours (5 rows). Each storage row is placed
-/// so that equal columns share their 64-byte alignment across rows (see `plan`), so the kernel
-/// walks whole aligned vectors of 4 cells (the first and last masked), two per iteration, and
-/// reads the neighbour rows as aligned vectors `A` (the previous one), `B` (this one) and `C`
-/// (the next). A slot `dx = 0` along the row is `B`. Any other slot is either `B` shifted by
-/// `dx` cells, taking lanes from `C` or `A` (`valignq`, or another shuffle the compiler picks),
-/// or an unaligned load, which on this layout always crosses a cache line (a cell is 16 bytes).
-/// Shuffles compete with the adds for the vector ports, split loads for the load ports, so
-/// the two are mixed: rows `dy != 0` shift, the run's own row `dy = 0` loads (which also keeps
-/// that row's vectors out of the registers). Measured side by side (`kernel_bench`, session 9,
-/// `scripts/results/kernel/rows-rule-ab.txt`), this is 1.12-1.20x faster than shifting every
-/// `dx > 0` and loading every `dx < 0`, for SNI and MI, at N = 256 and 1024; all shifts or
-/// other mixes were slower. For FNI a loads-only kernel is faster still ([`avx512_loads`]).
-/// Each lane still adds its slots in order, so the choice never changes a bit.
+/// The AVX-512 kernel, for every law (3 rows of storage for first neighbours, 5 with second
+/// ones). Each storage row is placed so that equal columns share their 64-byte alignment
+/// across rows (see `plan`), so the kernel walks whole aligned vectors of 4 cells and reads the
+/// neighbour rows as aligned vectors `A` (the previous one), `B` (this one) and `C` (the next).
+/// A slot `dx = 0` along the row is `B`. Any other slot is either `B` shifted by `dx` cells,
+/// taking lanes from `C` or `A` (`valignq`, or another shuffle the compiler picks), or an
+/// unaligned load, which on this layout always crosses a cache line (a cell is 16 bytes).
+/// Shuffles compete with the adds for the vector ports, split loads for the load ports, so the
+/// two are mixed by row: rows `dy != 0` shift, the run's own row `dy = 0` loads (which also
+/// keeps that row's vectors out of the registers). Stores wait one block (so that a run read
+/// in place sees old values) and are plain stores inside the run, masked only in the blocks
+/// at its two ends.
 ///
-/// The row vectors read up to 2 lines before and 3 lines beyond a row's needed cells: the
-/// field and scratch are padded by more, and only the run's own lanes are ever stored.
+/// Measured side by side (`kernel_bench`, session 9, `scripts/results/kernel/`):
+/// - against shifting every `dx > 0` and loading every `dx < 0` (the rule before),
+///   1.12-1.20x faster for SNI and MI at N = 256 and 1024 (`rows-rule-ab.txt`); all shifts,
+///   and other mixes, were slower;
+/// - for FNI, against every slot an unaligned load (the FNI kernel before), 1.15-1.20x faster
+///   for every leader shape at N = 256 and 1024 (`fni-rows-ab.txt`). Masking every store, as
+///   the kernel did before, had made this mix slower than the loads.
+///
+/// Each lane still adds its slots in order, so none of these choices changes a bit.
+///
+/// The row vectors read up to 2 lines before and 5 lines beyond a row's needed cells: the
+/// field and scratch are padded by that much, and only the run's own lanes are ever stored.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
@@ -483,18 +487,32 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
         let load = |r: usize, t: isize| _mm512_loadu_pd(rows[r].offset(t));
         // Start on the line holding `out`, so every vector below is aligned.
         let mut t = -((((out as usize) >> 3) & 7) as isize);
-        // Vectors per iteration: two sums per vector (first and second neighbours) in flight
-        // each, with four rows of four vectors, fill the registers.
-        const V: usize = 2;
-        let vs = V;
+        // Vectors per iteration: for first neighbours, four vectors of three rows; with
+        // second neighbours, two sums per vector in flight, with four rows of four vectors,
+        // fill the registers.
+        const MAXV: usize = 4;
+        let vs = if S == 0 { 4 } else { 2 };
         // w[v][r]: row r's vector at t + 8 (v - 1), for v = 0 ..= vs + 1.
-        let mut w = [[_mm512_setzero_pd(); 5]; V + 2];
+        let mut w = [[_mm512_setzero_pd(); 5]; MAXV + 2];
         #[allow(clippy::needless_range_loop)]
         for r in 0..nrows {
             (w[0][r], w[1][r]) = (load(r, t - 8), load(r, t));
         }
-        let mut pending = [(0isize, _mm512_setzero_pd()); V];
-        let mut held = 0;
+        // A block of `vs` vectors from `at`: whole vectors inside the run, else masked (lanes
+        // outside the run, and whole vectors past its end, are not stored).
+        let store = |at: isize, x: &[__m512d; MAXV]| {
+            if at >= 0 && at + 8 * vs as isize <= n {
+                for (v, x) in x.iter().enumerate().take(vs) {
+                    _mm512_storeu_pd(out.offset(at + 8 * v as isize), *x);
+                }
+            } else {
+                for (v, x) in x.iter().enumerate().take(vs) {
+                    let a = at + 8 * v as isize;
+                    _mm512_mask_storeu_pd(out.offset(a), mask(a), *x);
+                }
+            }
+        };
+        let mut pending: Option<(isize, [__m512d; MAXV])> = None;
         while t < n {
             // Indexed (not iterated) so that `w` stays in registers.
             #[allow(clippy::needless_range_loop)]
@@ -503,7 +521,7 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
                     w[v][r] = load(r, t + 8 * (v as isize - 1));
                 }
             }
-            let (mut s1, mut s2) = ([_mm512_setzero_pd(); V], [_mm512_setzero_pd(); V]);
+            let (mut s1, mut s2) = ([_mm512_setzero_pd(); MAXV], [_mm512_setzero_pd(); MAXV]);
             // One slot, its index a literal so that its offsets (and so the choice of shift or
             // load, and the registers) are constants: a loop over the slots is not unrolled.
             macro_rules! slot {
@@ -526,107 +544,17 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
                 )*};
             }
             slot!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23);
-            // Store the previous vectors only now: these ones read their cells' old values.
-            for &(at, x) in &pending[..held] {
-                _mm512_mask_storeu_pd(out.offset(at), mask(at), x);
-            }
-            held = 0;
-            for v in 0..vs {
-                let at = t + 8 * v as isize;
-                if at < n {
-                    pending[held] = (at, comb(s1[v], s2[v]));
-                    held += 1;
-                }
+            // Store the previous block only now: this one read its cells' old values.
+            let block = std::array::from_fn(|v| comb(s1[v], s2[v]));
+            if let Some((at, x)) = pending.replace((t, block)) {
+                store(at, &x);
             }
             w[0] = w[vs];
             w[1] = w[vs + 1];
             t += 8 * vs as isize;
         }
-        for &(at, x) in &pending[..held] {
-            _mm512_mask_storeu_pd(out.offset(at), mask(at), x);
-        }
-    }
-}
-
-/// The AVX-512 kernel for first neighbours only: every slot an unaligned load, four vectors of
-/// 4 cells per iteration, stores delayed by one block.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn avx512_loads<const F: usize, const S: usize>(
-    out: *mut f64,
-    ins: &[*const f64],
-    n: usize,
-    c: [f64; 2],
-) {
-    use std::arch::x86_64::*;
-    assert_eq!(ins.len(), F + S);
-    let c1 = _mm512_set1_pd(c[0]);
-    let c2 = _mm512_set1_pd(c[1]);
-    let comb = |s1: __m512d, s2: __m512d| {
-        if S == 0 {
-            _mm512_mul_pd(s1, c1)
-        } else if F == 0 {
-            _mm512_mul_pd(s2, c2)
-        } else {
-            _mm512_add_pd(_mm512_mul_pd(s1, c1), _mm512_mul_pd(s2, c2))
-        }
-    };
-    let block = |p: *const f64, mask: __mmask8| {
-        // SAFETY: masked lanes are neither read nor faulted on; the rest is within range.
-        unsafe { _mm512_maskz_loadu_pd(mask, p) }
-    };
-    let mut i = 0;
-    let mut pending: Option<(usize, [__m512d; 4])> = None;
-    // SAFETY (all loads and stores below): within the caller's `n` values of each row.
-    unsafe {
-        while i + 32 <= n {
-            let mut s1 = [_mm512_setzero_pd(); 4];
-            let mut s2 = [_mm512_setzero_pd(); 4];
-            for &p in &ins[..F] {
-                let p = p.add(i);
-                for (v, s) in s1.iter_mut().enumerate() {
-                    *s = _mm512_add_pd(*s, _mm512_loadu_pd(p.add(8 * v)));
-                }
-            }
-            for &p in &ins[F..] {
-                let p = p.add(i);
-                for (v, s) in s2.iter_mut().enumerate() {
-                    *s = _mm512_add_pd(*s, _mm512_loadu_pd(p.add(8 * v)));
-                }
-            }
-            let t = [0, 1, 2, 3].map(|v| comb(s1[v], s2[v]));
-            if let Some((at, p)) = pending.replace((i, t)) {
-                for (v, x) in p.iter().enumerate() {
-                    _mm512_storeu_pd(out.add(at + 8 * v), *x);
-                }
-            }
-            i += 32;
-        }
-        // The last (up to 4) vectors, the final one masked: all computed before any store.
-        let mut tail = [(0usize, 0 as __mmask8, _mm512_setzero_pd()); 4];
-        let mut count = 0;
-        while i < n {
-            let left = n - i;
-            let mask: __mmask8 = if left >= 8 { 0xff } else { (1u8 << left) - 1 };
-            let mut s1 = _mm512_setzero_pd();
-            let mut s2 = _mm512_setzero_pd();
-            for &p in &ins[..F] {
-                s1 = _mm512_add_pd(s1, block(p.add(i), mask));
-            }
-            for &p in &ins[F..] {
-                s2 = _mm512_add_pd(s2, block(p.add(i), mask));
-            }
-            tail[count] = (i, mask, comb(s1, s2));
-            count += 1;
-            i += 8;
-        }
-        if let Some((at, p)) = pending {
-            for (v, x) in p.iter().enumerate() {
-                _mm512_storeu_pd(out.add(at + 8 * v), *x);
-            }
-        }
-        for &(at, mask, x) in &tail[..count] {
-            _mm512_mask_storeu_pd(out.add(at), mask, x);
+        if let Some((at, x)) = pending {
+            store(at, &x);
         }
     }
 }
@@ -677,8 +605,11 @@ mod tests {
             for n in 1..40usize {
                 for start in 0..8isize {
                     for in_place in [false, true] {
+                        // Rows 1 ..= 2 g + 1 hold the slots' rows, shifted by `base` (so the
+                        // last ends in row 2 g + 2); one more row takes the whole vectors read
+                        // beyond a run (up to 5 lines).
                         let rows = 2 * g + 1;
-                        let mut a: Vec<f64> = (0..(rows + 2) * stride).map(|_| rnd()).collect();
+                        let mut a: Vec<f64> = (0..(rows + 3) * stride).map(|_| rnd()).collect();
                         let mut b = a.clone();
                         let base = 2 * (stride / 2) + 2 * start; // even: x, y pairs
                         let ptrs = |buf: &mut Vec<f64>| -> (Vec<*const f64>, *mut f64) {
