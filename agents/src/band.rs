@@ -7,17 +7,28 @@
 //!
 //! two messages per boundary per step. An agent sends its inner rings as soon as it has computed
 //! them (the "head"), so the inner neighbour can start step `m + 1` while this agent finishes
-//! step `m`: consecutive steps pipeline across agents. Every band is at least `g` rings wide, so
-//! a halo never spans two agents. The results are bit-identical to [`crate::Engine`]: each band
-//! is a [`RingField`] (the fast sweep) over its rings and halos, ring by ring.
+//! step `m`: consecutive steps pipeline across agents. Only the last `g` own rings read the
+//! outer halo (directly, or through fictitious cells sourced in it: a fictitious cell is never
+//! farther from a true cell than its source is), so an agent takes the outer neighbour's
+//! message only once the rest of its band is done, and the neighbour's round trip overlaps
+//! that work. Every band is at least `g` rings wide, so a halo never spans two agents. The
+//! results are bit-identical to [`crate::Engine`]: each band is a [`RingField`] (the fast
+//! sweep) over its rings and halos, ring by ring.
 //!
 //! One step of agent `k` is, in this order:
-//! 1. [`BlockCore::apply_outer`] with the outer neighbour's message of step `m - 1` (not at `m = 1`);
-//! 2. [`BlockCore::begin_step`]: ghosts take their sources' step-`m - 1` values; leaders move;
-//! 3. [`BlockCore::apply_inner`] with the inner neighbour's message of step `m` (not for agent 0);
-//! 4. [`BlockCore::compute_head`], then [`BlockCore::pack_inner`] for the inner neighbour;
-//! 5. [`BlockCore::compute_tail`], then [`BlockCore::pack_outer`] for the outer neighbour;
-//! 6. [`BlockCore::pack_block`] for whoever records the configuration.
+//! 1. [`BlockCore::begin_step`]: fictitious cells sourced in the band or its inner halo take
+//!    their sources' step-`m - 1` values; leaders move;
+//! 2. [`BlockCore::apply_inner`] with the inner neighbour's message of step `m` (not for agent 0);
+//! 3. [`BlockCore::compute_head`], then [`BlockCore::pack_inner`] for the inner neighbour;
+//! 4. [`BlockCore::compute_middle`]: the own rings from `g` to `g` before the last;
+//! 5. [`BlockCore::apply_outer`] with the outer neighbour's message of step `m - 1` (not at
+//!    `m = 1`), which also refreshes the fictitious cells sourced in it;
+//! 6. [`BlockCore::compute_last`], then [`BlockCore::pack_outer`] for the outer neighbour;
+//! 7. [`BlockCore::pack_block`] for whoever records the configuration.
+//!
+//! A band narrower than `2 g` rings has a head that reads the outer halo
+//! ([`BlockCore::outer_before_head`]): such an agent applies the outer message first, before 1.,
+//! and its middle is empty. Either order gives the same bits.
 //!
 //! Every halo message is, set by set, the `x` then the `y` displacements of its rings' cells in
 //! ring order (row-major within a ring). A block ([`BlockCore::pack_block`]) is, set by set, the
@@ -31,15 +42,15 @@
 //!
 //! A halo delay `k` ([`BlockCore::set_halo_delay`], 0 by default, at most [`MAX_HALO_DELAY`])
 //! models communication delay between decentralised controllers. At step `m`, agent `b` applies
-//! - in 1., the outer neighbour's message of step `m - 1 - k` ([`BlockCore::outer_halo_step`]),
-//! - in 3., the inner neighbour's message of step `m - k` ([`BlockCore::inner_halo_step`]);
+//! - in 5., the outer neighbour's message of step `m - 1 - k` ([`BlockCore::outer_halo_step`]),
+//! - in 2., the inner neighbour's message of step `m - k` ([`BlockCore::inner_halo_step`]);
 //!
 //! when that step is below 1 nothing is applied and the halo rings keep their step-0 values
-//! (zero displacement, the reference configuration). The other phases are unchanged, so in 2.
+//! (zero displacement, the reference configuration). The other phases are unchanged, so
 //! fictitious cells take their sources' values *as this agent holds them*: step `m - 1` for its
-//! own rings, step `m - 1 - k` for both halos (the inner halo still holds what was applied at
-//! step `m - 1`), and ghosts sourced in the inner halo keep that value through the sweep even
-//! though the inner halo is refreshed in 3. Neighbours still send every step; the transport's
+//! own rings, step `m - 1 - k` for both halos (in 1. the inner halo still holds what was applied
+//! at step `m - 1`, and ghosts sourced in it keep that value through the sweep even though the
+//! inner halo is refreshed in 2.; ghosts sourced in the outer halo take its values in 5.). Neighbours still send every step; the transport's
 //! buffers are the delay queue (each holds up to `window + k + 2` messages), so an agent no
 //! longer waits for its inner neighbour's step `m`, and neighbours may run up to `k + 1` steps
 //! apart. With `k = 0` this is the exact law above.
@@ -307,13 +318,30 @@ impl BlockCore {
         unsafe { assume_written(out) }
     }
 
-    /// Stores the outer neighbour's inner rings of step `m - 1` (`m - 1 - k` with a halo delay).
+    /// Stores the outer neighbour's inner rings of step `m - 1` (`m - 1 - k` with a halo delay),
+    /// and the fictitious cells sourced in them take those values: only the last `g` own rings
+    /// read either, so this may come after [`BlockCore::compute_middle`].
     pub fn apply_outer(&mut self, msg: &[f64]) {
         self.scatter(msg, |me, h| me.outer_halo(h));
+        let depth = self.depth;
+        for h in &mut self.histories {
+            for r in h.hi..h.hi + depth {
+                h.field.refresh_ghosts(r);
+            }
+        }
     }
 
-    /// Starts step `step`: ghosts take their sources' values (step `m - 1`), then the leader
-    /// cells (agent 0) move to `ds` (one displacement per set).
+    /// Whether some band is narrower than `2 g` rings, so that its head reads the outer halo:
+    /// then [`BlockCore::apply_outer`] must come before [`BlockCore::begin_step`] (see the
+    /// module docs). Always false for the last agent, which has no outer neighbour.
+    pub fn outer_before_head(&self) -> bool {
+        self.has_outer() && self.histories.iter().any(|h| h.hi - h.lo < 2 * self.depth)
+    }
+
+    /// Starts step `step`: fictitious cells sourced in the band or its inner halo take their
+    /// sources' values (step `m - 1`; those sourced in the outer halo are refreshed by
+    /// [`BlockCore::apply_outer`]), then the leader cells (agent 0) move to `ds` (one
+    /// displacement per set).
     pub fn begin_step(&mut self, step: u64, ds: &[[f64; 2]]) {
         assert_eq!(step, self.step + 1, "steps run in order");
         assert_eq!(
@@ -322,8 +350,11 @@ impl BlockCore {
             "one displacement per leader set"
         );
         self.step = step;
+        let depth = self.depth;
         for (h, d) in self.histories.iter_mut().zip(ds) {
-            h.field.refresh_all_ghosts();
+            for r in h.lo.saturating_sub(depth)..h.hi {
+                h.field.refresh_ghosts(r);
+            }
             if h.lo == 0 {
                 h.field.set_leaders(*d);
             }
@@ -350,9 +381,15 @@ impl BlockCore {
         self.compute(|h, d| (h.lo, h.lo + d));
     }
 
-    /// Computes the remaining own rings.
-    pub fn compute_tail(&mut self) {
-        self.compute(|h, d| (h.lo + d, h.hi));
+    /// Computes the own rings after the head that do not read the outer halo: all but the last
+    /// `g` (none when the band is narrower than `2 g` rings).
+    pub fn compute_middle(&mut self) {
+        self.compute(|h, d| (h.lo + d, (h.lo + d).max(h.hi - d)));
+    }
+
+    /// Computes the remaining own rings (after [`BlockCore::apply_outer`] of this step).
+    pub fn compute_last(&mut self) {
+        self.compute(|h, d| ((h.lo + d).max(h.hi - d), h.hi));
     }
 
     /// The first `g` own rings of step `m`, for the inner neighbour (length: its `outer_len`),

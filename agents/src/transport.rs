@@ -99,6 +99,21 @@ pub struct AgentTotals {
     pub wait_ns: u64,
 }
 
+/// Applies the outer neighbour's message that step `step` uses, if any; returns the time spent
+/// waiting for it.
+fn take_outer(
+    core: &mut BlockCore,
+    link: &mut dyn AgentLink,
+    step: u64,
+) -> Result<Duration, LinkError> {
+    let Some(from) = core.outer_halo_step(step) else {
+        return Ok(Duration::ZERO);
+    };
+    let t = Instant::now();
+    link.recv_outer(from, &mut |m| core.apply_outer(m))?;
+    Ok(t.elapsed())
+}
+
 /// The agent's loop: commands in, halos exchanged, blocks out, until a stop command.
 ///
 /// The order of calls is the one [`crate::band`] prescribes; it is what lets consecutive steps
@@ -120,11 +135,12 @@ pub fn run_agent(
         let mut wait = Duration::ZERO;
         let started = Instant::now();
         // With a halo delay `k` these are steps `step - 1 - k` and `step - k`: the transport
-        // delivers in order, so the `k` newest messages simply wait in its buffers.
-        if let Some(from) = core.outer_halo_step(step) {
-            let t = Instant::now();
-            link.recv_outer(from, &mut |m| core.apply_outer(m))?;
-            wait += t.elapsed();
+        // delivers in order, so the `k` newest messages simply wait in its buffers. The outer
+        // halo is taken only before the last `g` rings (when the band allows), so that the
+        // outer neighbour's head of the previous step arrives while this agent computes.
+        let outer_first = core.outer_before_head();
+        if outer_first {
+            wait += take_outer(core, link, step)?;
         }
         core.begin_step(step, c.displacements());
         if let Some(from) = core.inner_halo_step(step) {
@@ -137,7 +153,11 @@ pub fn run_agent(
             let len = core.pack_inner_len();
             link.send_inner(step, len, &mut |out| core.pack_inner(out))?;
         }
-        core.compute_tail();
+        core.compute_middle();
+        if !outer_first {
+            wait += take_outer(core, link, step)?;
+        }
+        core.compute_last();
         if core.has_outer() {
             let len = core.pack_outer_len();
             link.send_outer(step, len, &mut |out| core.pack_outer(out))?;

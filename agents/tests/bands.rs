@@ -43,7 +43,10 @@ fn banded_run_with_states(
         for k in 0..agents {
             let (before, rest) = cores.split_at_mut(k);
             let core = &mut rest[0];
-            if m > 1 && core.has_outer() {
+            // The order of `run_agent`: the outer halo (the outer neighbour's head of step
+            // m - 1, which it has not replaced yet) before the last rings, or first.
+            let outer_first = core.outer_before_head();
+            if outer_first && m > 1 && core.has_outer() {
                 core.apply_outer(&heads[k + 1]);
             }
             core.begin_step(m, &ds);
@@ -53,7 +56,11 @@ fn banded_run_with_states(
             }
             core.compute_head();
             heads[k] = packed(core.pack_inner_len(), |out| core.pack_inner(out));
-            core.compute_tail();
+            core.compute_middle();
+            if !outer_first && m > 1 && core.has_outer() {
+                core.apply_outer(&heads[k + 1]);
+            }
+            core.compute_last();
             tails[k] = packed(core.pack_outer_len(), |out| core.pack_outer(out));
             let block = packed(core.block_len(), |out| core.pack_block(out));
             asm.apply_block(k, &block);
