@@ -357,3 +357,37 @@ fn observer_and_restore_match_the_reference() {
     same_bits(&s, &want, &fast, "restored into fast").unwrap();
     same_bits(&s, &want, &slow, "restored from fast").unwrap();
 }
+
+/// Where the perturbation dies out, displacements pass through the subnormals (for a corner
+/// leader, from ring 330 or so for FNI and 500 for SNI), where the AVX-512 kernel rounds its products by hand
+/// (`mul_exact`): a lattice wide enough for that band, every law, against the reference.
+#[test]
+fn the_subnormal_band_is_exact() {
+    let n = 700usize;
+    let l = n as u32 - 1;
+    let laws = [
+        Law::FNI,
+        Law::weighted(1.0, 0.01).unwrap(),
+        Law::weighted(2.0, 0.0).unwrap(),
+    ];
+    for law in laws {
+        let s = one(n, law, vec![(l, 0)], uniform(0.05, [1.0, -1.0]));
+        for isa in isas() {
+            check_chunks(&s, SweepPath::FastWith(isa), 8, &[11, 0, 2]).unwrap();
+        }
+        // The band is there: the reference holds subnormal displacements after those steps.
+        let mut reference = Engine::with_path(&s, SweepPath::Reference).unwrap();
+        reference.advance_many(14);
+        let state = reference.state();
+        let subnormal = state
+            .fields
+            .iter()
+            .flat_map(|(x, y)| x.iter().chain(y))
+            .filter(|v| v.is_subnormal())
+            .count();
+        assert!(
+            subnormal > 1000,
+            "{law:?}: only {subnormal} subnormal displacements"
+        );
+    }
+}
