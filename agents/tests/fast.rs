@@ -359,8 +359,11 @@ fn observer_and_restore_match_the_reference() {
 }
 
 /// Where the perturbation dies out, displacements pass through the subnormals (for a corner
-/// leader, from ring 330 or so for FNI and 500 for SNI), where the AVX-512 kernel rounds its products by hand
-/// (`mul_exact`): a lattice wide enough for that band, every law, against the reference.
+/// leader, from ring 330 or so for FNI; for SNI and MI beyond ring 700), where Intel CPUs
+/// multiply slowly and any kernel that works around it must still give the hardware's bits
+/// (`scripts/results/kernel/subnormal-experiment.txt`): a lattice wide enough for that band,
+/// for laws whose band lies inside it (first neighbours, and a weighted law dominated by them),
+/// against the reference.
 #[test]
 fn the_subnormal_band_is_exact() {
     let n = 700usize;
