@@ -99,10 +99,13 @@ pub struct RingField {
     /// A ring's targets before they are stored (rings that cannot be stored run by run).
     scratch: Vec<Line>,
     coeffs: [f64; 2],
-    /// The kernel for runs of the upright and of the transposed storage.
-    run: [RunFn; 2],
+    /// The kernel for runs of the upright and of the transposed storage (`run[0]`), and the
+    /// same for rings that may hold subnormal sums (`run[1]`, see [`RingField::may_be_small`]).
+    run: [[RunFn; 2]; 2],
     /// Primary locations of ring 0, when stored.
     ring0: Vec<u32>,
+    /// Per ring: the last guess of [`RingField::may_be_small`], and computations since.
+    small: Vec<(bool, u8)>,
     /// The primary location of every stored cell in ring order ([`Rings::rings`] over the
     /// available rings): [`RingField::set_rings`] and [`RingField::get_rings`] are a plain
     /// gather or scatter through it.
@@ -115,10 +118,12 @@ impl RingField {
     /// The field of `rings` under `law` computing rings `lo.max(1)..hi`, at zero displacement.
     pub fn new(grid: &Grid, rings: &Rings, law: Law, lo: usize, hi: usize, isa: Isa) -> RingField {
         let plan = Plan::new(grid, rings, law, lo, hi);
-        let run = [false, true].map(|t| match plan.sums {
-            Sums::First => simd::select::<8, 0>(isa, t),
-            Sums::Second => simd::select::<0, 16>(isa, t),
-            Sums::Both => simd::select::<8, 16>(isa, t),
+        let run = [false, true].map(|small| {
+            [false, true].map(|t| match plan.sums {
+                Sums::First => simd::select::<8, 0>(isa, t, small),
+                Sums::Second => simd::select::<0, 16>(isa, t, small),
+                Sums::Both => simd::select::<8, 16>(isa, t, small),
+            })
         });
         let c = law.coefficients();
         // Every listed cell is a true cell.
@@ -149,6 +154,7 @@ impl RingField {
             coeffs: [c.c1, c.c2],
             run,
             ring0,
+            small: vec![(false, 0); rings.max_ring() + 1],
         }
     }
 
@@ -175,6 +181,17 @@ impl RingField {
             "ring {r} is not computed by this field"
         );
         let in_place = self.plan.in_place[r];
+        // The guess of `may_be_small`, made again every `RECHECK` computations of the ring:
+        // values change slowly from step to step, and the look costs as much as a short run.
+        const RECHECK: u8 = 8;
+        let (small, age) = self.small[r];
+        let small = if age == 0 {
+            self.may_be_small(r)
+        } else {
+            small
+        };
+        self.small[r] = (small, (age + 1) % RECHECK);
+        let kernels = self.run[small as usize];
         let base = padded_ptr(&mut self.buf);
         let scratch = padded_ptr(&mut self.scratch);
         let plan = &self.plan;
@@ -198,7 +215,7 @@ impl RingField {
             // only in its own row, at most `g <= 2` cells either side (the plan builds them so
             // and `independent` checked no other run's reads reach it), which the kernel's
             // delayed stores allow; otherwise the output is the scratch, disjoint from the field.
-            let kernel = self.run[run.transposed as usize];
+            let kernel = kernels[run.transposed as usize];
             unsafe { kernel(out, &ptrs[..slots], 2 * run.len as usize, self.coeffs) };
         }
         let buf = as_f64_mut(&mut self.buf);
@@ -214,6 +231,31 @@ impl RingField {
             }
         }
         copy(buf, &plan.seams, &plan.seam_start, r);
+    }
+
+    /// Whether ring `r`'s sums may be subnormal, so that its kernel should round products by
+    /// hand rather than take the CPU's slow path for subnormal multiplies (see
+    /// `simd::mul_exact`; either kernel gives the same bits, so this guess moves only time).
+    /// It looks at every 32nd cell and the last of every run of ring `r` (the values it holds)
+    /// and of ring `r - 1` (already this step's): a nonzero magnitude below `1e-280` (within
+    /// about 30 rings of the subnormals for FNI, where the perturbation dies out by about 8x
+    /// per ring) says yes.
+    fn may_be_small(&self, r: usize) -> bool {
+        const MARGIN: f64 = 1e-280;
+        const STRIDE: usize = 32;
+        let plan = &self.plan;
+        let buf = as_f64(&self.buf);
+        let tiny = |at: usize| {
+            let (x, y) = (buf[2 * at].abs(), buf[2 * at + 1].abs());
+            (x > 0.0 && x < MARGIN) || (y > 0.0 && y < MARGIN)
+        };
+        (r.saturating_sub(1)..r + 1).any(|ring| {
+            let runs = &plan.runs[plan.run_start[ring] as usize..plan.run_start[ring + 1] as usize];
+            runs.iter().any(|run| {
+                let (out, len) = (run.out as usize, run.len as usize);
+                (out..out + len).step_by(STRIDE).any(tiny) || tiny(out + len - 1)
+            })
+        })
     }
 
     /// Fictitious cells whose source is in ring `r` take their source's value.

@@ -67,14 +67,23 @@ impl Isa {
 
 /// The kernel for `isa` (which must be available) with `F` and `S` slots, for runs of the
 /// upright storage (`transposed` false: slot `(di, dj)` is `di` along the run, `dj` across) or
-/// of the transposed one (the other way round).
-pub(crate) fn select<const F: usize, const S: usize>(isa: Isa, transposed: bool) -> RunFn {
+/// of the transposed one (the other way round). With `small`, a kernel for rings that may hold
+/// subnormal sums: the same bits, faster there and slower elsewhere (see [`mul_exact`]); only
+/// the AVX-512 kernel has such a variant.
+pub(crate) fn select<const F: usize, const S: usize>(
+    isa: Isa,
+    transposed: bool,
+    small: bool,
+) -> RunFn {
     assert!(isa.available(), "{isa:?} is not available on this CPU");
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 if transposed => avx512_rows::<F, S, true>,
-        #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => avx512_rows::<F, S, false>,
+        Isa::Avx512 => match (transposed, small) {
+            (false, false) => avx512_rows::<F, S, false, false>,
+            (true, false) => avx512_rows::<F, S, true, false>,
+            (false, true) => avx512_rows::<F, S, false, true>,
+            (true, true) => avx512_rows::<F, S, true, true>,
+        },
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 if fma_adds_pay() => match transposed {
             false => avx2_fma::<F, S, false>,
@@ -404,6 +413,100 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
     }
 }
 
+/// `s * c` for a coefficient `0 < c <= 1`, lane by lane, with the bits of the hardware's
+/// product, but without its cost on subnormals: on Intel CPUs a multiply whose input or result
+/// is subnormal takes a microcode assist, about 15x slower per vector (measured on this Xeon),
+/// and every lattice has a band of rings where the perturbation dies out through the
+/// subnormals. (Adds with subnormal operands cost nothing extra.)
+///
+/// Lanes with `|s| >= tiny` (see [`Tiny`]) multiply; their product is normal. The others are
+/// rounded by hand, exactly as IEEE round-to-nearest-even rounds the product: with
+/// `S = |s| * 2^1074` (an integer below `2^57`, built from the bits, so no subnormal enters an
+/// arithmetic instruction), the product in units of the smallest subnormal is the real
+/// `S * c < 2^53`, which is `u + e` exactly for `u = S * c` rounded and `e = fma(S, c, -u)`
+/// (the two-product error, with normal operands). Rounding `u` to an integer `k` (even on a
+/// tie) rounds `u + e` the same way, except when `u` is exactly half-way, where the sign of
+/// `e` decides; and the bits of `k * 2^-1074` are `k` itself, a subnormal (or, for
+/// `k >= 2^52`, the smallest normals, whose bits continue the same count).
+///
+/// The test costs every vector something (and the rounding's constants take registers): as
+/// the kernel for every ring, FNI at N = 256 was 1.2x slower and MI 2x. So the fast sweep
+/// runs this variant only on rings that may hold such values (`RingField::may_be_small`):
+/// 2 agents at N = 1024 FNI, 300 steps, then ran 1.39x faster (0.366 against 0.264 s), the
+/// kernel unchanged elsewhere (`scripts/results/kernel/subnormal-experiment.txt`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+fn mul_exact(
+    s: std::arch::x86_64::__m512d,
+    c: std::arch::x86_64::__m512d,
+    tiny: Tiny,
+) -> std::arch::x86_64::__m512d {
+    use std::arch::x86_64::*;
+    let a = _mm512_abs_pd(s);
+    // Zeros multiply at full speed (and give the product's signed zero).
+    let small: __mmask8 = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(a, tiny.0)
+        & _mm512_cmp_pd_mask::<_CMP_GT_OQ>(a, _mm512_setzero_pd());
+    if small == 0 {
+        return _mm512_mul_pd(s, c);
+    }
+    // Large lanes multiply (the small ones are masked off, so they take no assist).
+    let large = _mm512_maskz_mul_pd(!small, s, c);
+    let bits = _mm512_castpd_si512(a);
+    let two52 = _mm512_set1_pd(4503599627370496.0);
+    let two52_bits = _mm512_castpd_si512(two52);
+    let exp1074 = _mm512_set1_epi64(1074 << 52);
+    let min_normal = _mm512_set1_epi64(1 << 52);
+    // S: a subnormal's bits are S itself (below 2^52: via the 2^52 trick, exactly); a normal's
+    // exponent grows by 1074.
+    let sub = _mm512_cmplt_epu64_mask(bits, min_normal);
+    let from_sub = _mm512_sub_pd(
+        _mm512_castsi512_pd(_mm512_or_si512(bits, two52_bits)),
+        two52,
+    );
+    let from_norm = _mm512_castsi512_pd(_mm512_add_epi64(bits, exp1074));
+    let big_s = _mm512_mask_blend_pd(sub, from_norm, from_sub);
+    let u = _mm512_mul_pd(big_s, c);
+    let e = _mm512_fmsub_pd(big_s, c, u);
+    let k = _mm512_roundscale_pd::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(u);
+    let d = _mm512_sub_pd(u, k);
+    let zero = _mm512_setzero_pd();
+    let half = _mm512_set1_pd(0.5);
+    let one = _mm512_set1_pd(1.0);
+    let up = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(d, half) & _mm512_cmp_pd_mask::<_CMP_GT_OQ>(e, zero);
+    let down = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(d, _mm512_set1_pd(-0.5))
+        & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(e, zero);
+    let k = _mm512_mask_add_pd(k, up, k, one);
+    let k = _mm512_mask_sub_pd(k, down, k, one);
+    // The bits of k * 2^-1074: k below 2^52 via the 2^52 trick, else k's exponent less 1074.
+    let k_sub = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(k, two52);
+    let via_sub = _mm512_sub_epi64(_mm512_castpd_si512(_mm512_add_pd(k, two52)), two52_bits);
+    let via_norm = _mm512_sub_epi64(_mm512_castpd_si512(k), exp1074);
+    let mag = _mm512_mask_blend_epi64(k_sub, via_norm, via_sub);
+    let sign = _mm512_and_si512(_mm512_castpd_si512(s), _mm512_set1_epi64(i64::MIN));
+    let rounded = _mm512_castsi512_pd(_mm512_or_si512(mag, sign));
+    _mm512_mask_blend_pd(small, large, rounded)
+}
+
+/// The threshold of [`mul_exact`] for a coefficient `c`: below it the product is rounded by
+/// hand. It is `1.5 * 2^-1022 / c` (rounded), so that the product of any `|s|` above it is
+/// above `2^-1022` (normal), and that of any below it less than `2^-1021`, where the
+/// subnormals' spacing `2^-1074` is still the spacing of the doubles.
+#[derive(Clone, Copy)]
+#[cfg(target_arch = "x86_64")]
+struct Tiny(std::arch::x86_64::__m512d);
+
+#[cfg(target_arch = "x86_64")]
+impl Tiny {
+    #[target_feature(enable = "avx512f")]
+    fn new(c: f64) -> Tiny {
+        assert!(c > 0.0 && c <= 1.0, "coefficient {c} outside (0, 1]");
+        // 2^-1022 is the smallest normal, and the quotient is normal too (c <= 1).
+        let t = 1.5 * f64::MIN_POSITIVE / c;
+        Tiny(std::arch::x86_64::_mm512_set1_pd(t))
+    }
+}
+
 /// The AVX-512 kernel, for every law (3 rows of storage for first neighbours, 5 with second
 /// ones). Each storage row is placed so that equal columns share their 64-byte alignment
 /// across rows (see `plan`), so the kernel walks whole aligned vectors of 4 cells and reads the
@@ -431,7 +534,7 @@ const fn slot_offsets<const F: usize, const S: usize>() -> &'static [(isize, isi
 /// field and scratch are padded by that much, and only the run's own lanes are ever stored.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
+unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool, const SMALL: bool>(
     out: *mut f64,
     ins: &[*const f64],
     n: usize,
@@ -452,13 +555,24 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
     }
     let c1 = _mm512_set1_pd(c[0]);
     let c2 = _mm512_set1_pd(c[1]);
+    // A coefficient of an unused sum may be 0; it is never multiplied.
+    let tiny1 = Tiny::new(if F > 0 { c[0] } else { 1.0 });
+    let tiny2 = Tiny::new(if S > 0 { c[1] } else { 1.0 });
+    // Products: plain multiplies, or (`SMALL`) with subnormal lanes rounded by hand.
+    let mul = |s: __m512d, c: __m512d, tiny: Tiny| {
+        if SMALL {
+            mul_exact(s, c, tiny)
+        } else {
+            _mm512_mul_pd(s, c)
+        }
+    };
     let comb = |s1: __m512d, s2: __m512d| {
         if S == 0 {
-            _mm512_mul_pd(s1, c1)
+            mul(s1, c1, tiny1)
         } else if F == 0 {
-            _mm512_mul_pd(s2, c2)
+            mul(s2, c2, tiny2)
         } else {
-            _mm512_add_pd(_mm512_mul_pd(s1, c1), _mm512_mul_pd(s2, c2))
+            _mm512_add_pd(mul(s1, c1, tiny1), mul(s2, c2, tiny2))
         }
     };
     let n = n as isize;
@@ -563,6 +677,80 @@ unsafe fn avx512_rows<const F: usize, const S: usize, const T: bool>(
 mod tests {
     use super::*;
 
+    /// `mul_exact` gives the hardware product's bits for every coefficient a law can have and
+    /// values across the subnormals, the small normals around its threshold, exact ties of
+    /// the rounding, zeros of both signs and negative values.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn mul_exact_is_the_product() {
+        use crate::law::Law;
+        use std::arch::x86_64::*;
+        if !Isa::Avx512.available() {
+            return;
+        }
+        let mut seed = 11u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            seed >> 1
+        };
+        let mut coefficients: Vec<f64> = [Law::FNI, Law::SNI, Law::MI]
+            .iter()
+            .chain(&[
+                Law::weighted(0.3, 1.7).unwrap(),
+                Law::weighted(1.0, 1e6).unwrap(),
+            ])
+            .flat_map(|l| {
+                let c = l.coefficients();
+                [c.c1, c.c2]
+            })
+            .filter(|&c| c > 0.0)
+            .collect();
+        coefficients.extend([1.0, 0.3, 0.999, 1e-9]);
+        for c in coefficients {
+            let tiny = unsafe { Tiny::new(c) };
+            let t = 1.5 * f64::MIN_POSITIVE / c;
+            let mut values = vec![0.0, -0.0, f64::MIN_POSITIVE, t, t.next_up(), t.next_down()];
+            values.extend((0..4).map(f64::from_bits));
+            values.extend((1..=20u64).map(|k| f64::from_bits((1 << 52) - k)));
+            // Ties for power-of-two coefficients: low bits one half of the divisor.
+            values.extend((0..64u64).map(|k| f64::from_bits(k * 16 + 4)));
+            // For MI's 1/24: 2^56 units of the smallest subnormal (the product is half-way).
+            values.push(2f64.powi(-1018));
+            for _ in 0..200_000 {
+                // Exponent fields 0..=16 (subnormals and the smallest normals), any mantissa,
+                // scaled up to the threshold now and then.
+                let e = next() % 17;
+                let bits = (e << 52) | (next() & ((1 << 52) - 1));
+                let mut v = f64::from_bits(bits);
+                if next() % 4 == 0 {
+                    v = t * (next() % 1000) as f64 / 999.0;
+                }
+                values.push(v);
+            }
+            let mut signed = values.clone();
+            signed.extend(values.iter().map(|v| -v));
+            for chunk in signed.chunks(8) {
+                let mut lanes = [0.0; 8];
+                lanes[..chunk.len()].copy_from_slice(chunk);
+                let mut got = [0.0; 8];
+                unsafe {
+                    let r = mul_exact(_mm512_loadu_pd(lanes.as_ptr()), _mm512_set1_pd(c), tiny);
+                    _mm512_storeu_pd(got.as_mut_ptr(), r);
+                }
+                for (x, g) in lanes.iter().zip(got) {
+                    let want = x * c;
+                    assert_eq!(
+                        want.to_bits(),
+                        g.to_bits(),
+                        "{x:e} * {c:e}: product {want:e}, mul_exact {g:e}"
+                    );
+                }
+            }
+        }
+    }
+
     /// Every variant against the portable kernel on rows of pseudo-random values, for every
     /// length and alignment of the run, separate output and in place.
     fn variants_agree<const F: usize, const S: usize>() {
@@ -577,18 +765,16 @@ mod tests {
             (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         let mut variants: Vec<(String, bool, RunFn)> = Vec::new();
-        for (isa, transposed) in [
-            (Isa::Avx512, false),
-            (Isa::Avx512, true),
-            (Isa::Avx2, false),
-            (Isa::Avx2, true),
-        ] {
-            if isa.available() {
-                variants.push((
-                    format!("{isa:?}"),
-                    transposed,
-                    select::<F, S>(isa, transposed),
-                ));
+        for isa in [Isa::Avx512, Isa::Avx2] {
+            for (transposed, small) in [(false, false), (true, false), (false, true), (true, true)]
+            {
+                if isa.available() {
+                    variants.push((
+                        format!("{isa:?}, small {small}"),
+                        transposed,
+                        select::<F, S>(isa, transposed, small),
+                    ));
+                }
             }
         }
         // Both AVX2 kernels, whichever `select` picks on this CPU.
@@ -609,7 +795,14 @@ mod tests {
                         // last ends in row 2 g + 2); one more row takes the whole vectors read
                         // beyond a run (up to 5 lines).
                         let rows = 2 * g + 1;
-                        let mut a: Vec<f64> = (0..(rows + 3) * stride).map(|_| rnd()).collect();
+                        // Half the cases in the subnormals, where products are rounded by hand.
+                        let scale = if (n + start as usize).is_multiple_of(2) {
+                            1.0
+                        } else {
+                            1e-310
+                        };
+                        let mut a: Vec<f64> =
+                            (0..(rows + 3) * stride).map(|_| rnd() * scale).collect();
                         let mut b = a.clone();
                         let base = 2 * (stride / 2) + 2 * start; // even: x, y pairs
                         let ptrs = |buf: &mut Vec<f64>| -> (Vec<*const f64>, *mut f64) {
