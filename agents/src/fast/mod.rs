@@ -237,11 +237,12 @@ impl RingField {
     /// hand rather than take the CPU's slow path for subnormal multiplies (see
     /// `simd::mul_exact`; either kernel gives the same bits, so this guess moves only time).
     /// It looks at every 32nd cell and the last of every run of ring `r` (the values it holds)
-    /// and of ring `r - 1` (already this step's): a nonzero magnitude below `1e-280` (within
-    /// about 30 rings of the subnormals for FNI, where the perturbation dies out by about 8x
-    /// per ring) says yes.
+    /// and of ring `r - 1` (already this step's): a nonzero magnitude below `1e-300` (within
+    /// about 10 rings of the subnormals for FNI, where the perturbation dies out by about 8x
+    /// per ring) says yes. With `1e-280`, MI at N = 1024 (whose band lies beyond the lattice)
+    /// ran 5-8% slower, its outer rings flagged for nothing.
     fn may_be_small(&self, r: usize) -> bool {
-        const MARGIN: f64 = 1e-280;
+        const MARGIN: f64 = 1e-300;
         const STRIDE: usize = 32;
         let plan = &self.plan;
         let buf = as_f64(&self.buf);
