@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{engine_run, packed, scenario_strategy};
+use common::{InTurn, engine_run, scenario_strategy};
 use proptest::prelude::*;
 use swarm_agents::band::{Assembler, BlockCore};
 use swarm_agents::{Engine, Scenario};
@@ -20,51 +20,21 @@ fn banded_run_with_states(
     agents: usize,
     steps: u64,
 ) -> (Vec<Vec<f64>>, Vec<swarm_agents::EngineState>, Vec<Ghosts>) {
-    let mut cores: Vec<BlockCore> = (0..agents)
-        .map(|k| BlockCore::new(s, agents, k).unwrap())
-        .collect();
+    let mut agents_in_turn = InTurn::new(
+        (0..agents)
+            .map(|k| BlockCore::new(s, agents, k).unwrap())
+            .collect(),
+    );
     let mut asm = Assembler::new(s, agents).unwrap();
     let reference = Engine::new(s).unwrap();
-    // heads[k]: agent k's inner rings, last sent; tails[k]: its outer rings, last sent.
-    let mut heads: Vec<Vec<f64>> = cores
-        .iter()
-        .map(|c| vec![0.0; c.pack_inner_len()])
-        .collect();
-    let mut tails: Vec<Vec<f64>> = cores
-        .iter()
-        .map(|c| vec![0.0; c.pack_outer_len()])
-        .collect();
     let mut out = Vec::new();
     let mut states = Vec::new();
     let mut ghosts = Vec::new();
     for m in 1..=steps {
         let ds = reference.prescribed(m);
-        let mut blocks = Vec::new();
-        for k in 0..agents {
-            let (before, rest) = cores.split_at_mut(k);
-            let core = &mut rest[0];
-            // The order of `run_agent`: the outer halo (the outer neighbour's head of step
-            // m - 1, which it has not replaced yet) before the last rings, or first.
-            let outer_first = core.outer_before_head();
-            if outer_first && m > 1 && core.has_outer() {
-                core.apply_outer(&heads[k + 1]);
-            }
-            core.begin_step(m, &ds);
-            if core.has_inner() {
-                let _ = &before;
-                core.apply_inner(&tails[k - 1]);
-            }
-            core.compute_head();
-            heads[k] = packed(core.pack_inner_len(), |out| core.pack_inner(out));
-            core.compute_middle();
-            if !outer_first && m > 1 && core.has_outer() {
-                core.apply_outer(&heads[k + 1]);
-            }
-            core.compute_last();
-            tails[k] = packed(core.pack_outer_len(), |out| core.pack_outer(out));
-            let block = packed(core.block_len(), |out| core.pack_block(out));
-            asm.apply_block(k, &block);
-            blocks.push(block);
+        let blocks = agents_in_turn.step(m, &ds);
+        for (k, block) in blocks.iter().enumerate() {
+            asm.apply_block(k, block);
         }
         let mut conf = Vec::new();
         asm.positions_into(&ds, &mut conf);

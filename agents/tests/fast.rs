@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{law_strategy, motion_strategy, packed, shape_cells, uniform};
+use common::{InTurn, law_strategy, motion_strategy, shape_cells, uniform};
 use proptest::prelude::*;
 use swarm_agents::band::{Assembler, BlockCore};
 use swarm_agents::{Engine, Isa, Law, LeaderSpec, Motion, Scenario, SweepPath};
@@ -179,43 +179,17 @@ fn banded_against_reference(
     steps: u64,
     isa: Isa,
 ) -> Result<(), TestCaseError> {
-    let mut cores: Vec<BlockCore> = (0..agents)
-        .map(|k| BlockCore::with_isa(s, agents, k, isa).unwrap())
-        .collect();
+    let mut agents_in_turn = InTurn::new(
+        (0..agents)
+            .map(|k| BlockCore::with_isa(s, agents, k, isa).unwrap())
+            .collect(),
+    );
     let mut asm = Assembler::new(s, agents).unwrap();
     let mut reference = Engine::with_path(s, SweepPath::Reference).unwrap();
-    let mut heads: Vec<Vec<f64>> = cores
-        .iter()
-        .map(|c| vec![0.0; c.pack_inner_len()])
-        .collect();
-    let mut tails: Vec<Vec<f64>> = cores
-        .iter()
-        .map(|c| vec![0.0; c.pack_outer_len()])
-        .collect();
     for m in 1..=steps {
         let ds = reference.prescribed(m);
-        for k in 0..agents {
-            let core = &mut cores[k];
-            // The order of `run_agent`: the outer halo (the outer neighbour's head of step
-            // m - 1, which it has not replaced yet) before the last rings, or first.
-            let outer_first = core.outer_before_head();
-            if outer_first && m > 1 && core.has_outer() {
-                core.apply_outer(&heads[k + 1]);
-            }
-            core.begin_step(m, &ds);
-            if core.has_inner() {
-                core.apply_inner(&tails[k - 1]);
-            }
-            core.compute_head();
-            heads[k] = packed(core.pack_inner_len(), |out| core.pack_inner(out));
-            core.compute_middle();
-            if !outer_first && m > 1 && core.has_outer() {
-                core.apply_outer(&heads[k + 1]);
-            }
-            core.compute_last();
-            tails[k] = packed(core.pack_outer_len(), |out| core.pack_outer(out));
-            let block = packed(core.block_len(), |out| core.pack_block(out));
-            asm.apply_block(k, &block);
+        for (k, block) in agents_in_turn.step(m, &ds).iter().enumerate() {
+            asm.apply_block(k, block);
         }
         reference.advance();
         let mut got = Vec::new();

@@ -10,7 +10,7 @@
 
 use proptest::prelude::*;
 use std::time::Duration;
-use swarm_agents::band::Assembler;
+use swarm_agents::band::{Assembler, BlockCore};
 use swarm_agents::transport::{CoordinatorLink, DriveError, DriveOptions, drive};
 use swarm_agents::{Engine, Law, LeaderSpec, Motion, Scenario};
 
@@ -371,4 +371,60 @@ pub fn packed(
         "the pack function filled the whole buffer"
     );
     values.to_vec()
+}
+
+/// Agents' cores stepped in one thread, halos passed by hand in `run_agent`'s order: agent 0
+/// first, each agent reading its inner neighbour's last rings of this step and its outer
+/// neighbour's head of the step before (which that neighbour has not replaced yet), the
+/// outer halo just before its last rings or, for a narrow band, first.
+pub struct InTurn {
+    pub cores: Vec<BlockCore>,
+    /// `heads[k]`: agent `k`'s inner rings, last sent; `tails[k]`: its outer rings.
+    heads: Vec<Vec<f64>>,
+    tails: Vec<Vec<f64>>,
+}
+
+impl InTurn {
+    pub fn new(cores: Vec<BlockCore>) -> InTurn {
+        let heads = cores
+            .iter()
+            .map(|c| vec![0.0; c.pack_inner_len()])
+            .collect();
+        let tails = cores
+            .iter()
+            .map(|c| vec![0.0; c.pack_outer_len()])
+            .collect();
+        InTurn {
+            cores,
+            heads,
+            tails,
+        }
+    }
+
+    /// Step `m` of every agent, leader sets at `ds`; returns each agent's block.
+    pub fn step(&mut self, m: u64, ds: &[[f64; 2]]) -> Vec<Vec<f64>> {
+        let mut blocks = Vec::new();
+        for k in 0..self.cores.len() {
+            let core = &mut self.cores[k];
+            let outer = m > 1 && core.has_outer();
+            let outer_first = core.outer_before_head();
+            if outer && outer_first {
+                core.apply_outer(&self.heads[k + 1]);
+            }
+            core.begin_step(m, ds);
+            if core.has_inner() {
+                core.apply_inner(&self.tails[k - 1]);
+            }
+            core.compute_head();
+            self.heads[k] = packed(core.pack_inner_len(), |out| core.pack_inner(out));
+            core.compute_middle();
+            if outer && !outer_first {
+                core.apply_outer(&self.heads[k + 1]);
+            }
+            core.compute_last();
+            self.tails[k] = packed(core.pack_outer_len(), |out| core.pack_outer(out));
+            blocks.push(packed(core.block_len(), |out| core.pack_block(out)));
+        }
+        blocks
+    }
 }
