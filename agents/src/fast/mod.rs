@@ -182,7 +182,8 @@ impl RingField {
         );
         let in_place = self.plan.in_place[r];
         // The guess of `may_be_small`, made again every `RECHECK` computations of the ring:
-        // values change slowly from step to step, and the look costs as much as a short run.
+        // values change slowly from step to step, and the look (1 cell in 32 of two rings)
+        // would otherwise cost a few percent of a short ring's time.
         const RECHECK: u8 = 8;
         let (small, age) = self.small[r];
         let small = if age == 0 {
