@@ -292,6 +292,21 @@ fn print_summary(out: &mut dyn std::io::Write, o: &run::RunOutcome) -> Result<()
         o.write.as_secs_f64() * 1e3,
         o.backpressure.as_secs_f64() * 1e3
     )?;
+    if o.agent_ns.len() > 1 {
+        let each = |i: usize| {
+            o.agent_ns
+                .iter()
+                .map(|a| format!("{:.1}", ms(a[i])))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        };
+        writeln!(
+            out,
+            "per agent:  compute {} ms, halo waits {} ms (agent 0 first)",
+            each(0),
+            each(1)
+        )?;
+    }
     let us = |ns: Option<u64>| ns.map_or("-".to_string(), |v| format!("{:.1}", v as f64 / 1e3));
     for (what, v) in [
         ("step latency", o.latencies_ns.values()),

@@ -334,6 +334,7 @@ fn write_resumed(
             backpressure: std::time::Duration::ZERO,
             compute_ns: sim.compute_ns - compute_before,
             wait_ns: 0,
+            agent_ns: Vec::new(),
             write,
             out: Some(out.to_owned()),
             log_bytes,

@@ -159,6 +159,9 @@ pub struct RunOutcome {
     pub compute_ns: u64,
     /// Summed over agents: waiting for halos, nanoseconds.
     pub wait_ns: u64,
+    /// Per agent, summed over steps: `[computing, waiting for halos]`, nanoseconds (empty for
+    /// the single-process engine). Unequal computing says the bands are unequally costly.
+    pub agent_ns: Vec<[u64; 2]>,
     /// Time spent assembling and writing the log, in the coordinator.
     pub write: Duration,
     /// The log, if one was written.
@@ -962,6 +965,7 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
         wall: Duration::ZERO,
         compute_ns: 0,
         wait_ns: 0,
+        agent_ns: Vec::new(),
         write: Duration::ZERO,
         out: out.clone(),
         log_bytes: 0,
@@ -1274,6 +1278,15 @@ fn run_agents(
     let mut sink = |report: &StepReport, asm: Option<&Assembler>| -> Result<(), String> {
         outcome.compute_ns += report.compute_ns.iter().sum::<u64>();
         outcome.wait_ns += report.wait_ns.iter().sum::<u64>();
+        outcome.agent_ns.resize(report.compute_ns.len(), [0, 0]);
+        for (a, (c, w)) in outcome
+            .agent_ns
+            .iter_mut()
+            .zip(report.compute_ns.iter().zip(&report.wait_ns))
+        {
+            a[0] += c;
+            a[1] += w;
+        }
         outcome.steps_done = report.step;
         outcome.latencies_ns.push(report.latency_ns);
         let now = Instant::now();

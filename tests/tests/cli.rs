@@ -161,6 +161,19 @@ fn agents_over_threads_and_shared_memory_write_the_same_log_as_the_engine() {
             "{}",
             text(&out.stdout)
         );
+        // With several agents, the summary times each one: `a / b / ...` for compute and for
+        // halo waits, so 2 (k - 1) separators for k agents, and no such line for one agent.
+        let k: usize = agents.parse().unwrap();
+        let separators = text(&out.stdout)
+            .lines()
+            .find(|l| l.starts_with("per agent:"))
+            .map(|l| l.matches(" / ").count());
+        assert_eq!(
+            separators,
+            (k > 1).then_some(2 * (k - 1)),
+            "{}",
+            text(&out.stdout)
+        );
         assert_log_matches_engine(&dir, log.to_str().unwrap(), SCENE, 30);
         // Ghosts and checkpoints too: an shm run's recorder assembles them from the agents'
         // blocks itself, the threads run's coordinator from its own collection; both must be
