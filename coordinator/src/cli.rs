@@ -68,7 +68,8 @@ pub enum Command {
         transport: TransportKind,
         /// Steps the coordinator may command ahead of the last completed one: a number, or
         /// `auto` (the default): the agent count, at least 2, so that every agent of the
-        /// pipeline can work on its own step.
+        /// pipeline can work on its own step; at least 8 for an unrecorded run of 256 x 256 or
+        /// more (throughput), the short window otherwise (latency).
         #[arg(long, default_value = "auto")]
         window: String,
         /// Chunk compression of the log.

@@ -814,9 +814,9 @@ pub fn run(req: &RunRequest) -> Result<RunOutcome> {
     let out = req
         .record
         .then(|| req.out.clone().unwrap_or_else(|| default_out(&req.scene)));
-    // Steps in flight: with fewer than one per agent, the pipeline of rings stalls (8 agents
-    // on 2 cores: 1.3x the throughput with a window of 8 instead of 2).
-    let window = req.window.unwrap_or((agents as u64).max(2));
+    let window = req
+        .window
+        .unwrap_or_else(|| auto_window(agents, scenario.size, out.is_some()));
     // A recorder process of an agents run reads their blocks itself when it records every
     // step (the agents publish every step's block).
     let recorder_reads_blocks = out.is_some()
@@ -1380,9 +1380,44 @@ fn run_agents(
     Ok(())
 }
 
+/// The window of `--window auto`: steps in flight beyond the last completed one.
+///
+/// At least one per agent, or the pipeline of rings stalls (8 agents on 2 cores: 1.3x the
+/// throughput with a window of 8 instead of 2), and at least 2. An unrecorded run of a lattice
+/// of 256 x 256 or more takes at least 8: its steps are long enough that more of them in
+/// flight absorb the agents' and the coordinator's wake-ups on 2 cores. Measured, 2 agents over
+/// shm, N = 1024, 300 unrecorded steps, medians of interleaved rounds on this noisy VM: a window
+/// of 2 against 8, 0.298 against 0.239 s (12 rounds; 4 gave 0.258), 0.297 against 0.294 s
+/// (8 rounds), 0.381 against 0.320 s (12 rounds); N = 256, 3000 steps, 0.195 against 0.155 s
+/// (6 rounds). Never slower, 1.2x faster in three series of four. Smaller lattices keep the short
+/// window: at N = 64 with 4 agents a window of 8 doubled a step's latency (62 to 124-148 us at
+/// p50) for the same throughput. A recorded run keeps it too: each step in flight holds every
+/// agent's block (8 MiB at N = 1024) in shared memory, and the writer sets the pace anyway.
+pub fn auto_window(agents: usize, size: usize, recorded: bool) -> u64 {
+    let pipeline = (agents as u64).max(2);
+    if !recorded && size >= 256 {
+        pipeline.max(8)
+    } else {
+        pipeline
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `--window auto`: one step per agent (at least 2), and 8 only for unrecorded runs of
+    /// lattices whose steps are long (256 x 256 and up).
+    #[test]
+    fn the_auto_window_follows_agents_size_and_recording() {
+        assert_eq!(auto_window(1, 64, false), 2);
+        assert_eq!(auto_window(4, 64, false), 4);
+        assert_eq!(auto_window(8, 128, true), 8);
+        assert_eq!(auto_window(2, 255, false), 2);
+        assert_eq!(auto_window(2, 256, false), 8);
+        assert_eq!(auto_window(2, 1024, true), 2);
+        assert_eq!(auto_window(12, 1024, false), 12);
+    }
     use swarm_agents::{Law, LeaderSpec, Motion, Scenario};
 
     /// The lattice at rest is `C(0)` bit for bit as a fresh assembler and a fresh engine give
