@@ -99,9 +99,11 @@ pub struct RingField {
     /// A ring's targets before they are stored (rings that cannot be stored run by run).
     scratch: Vec<Line>,
     coeffs: [f64; 2],
-    /// The kernel for runs of the upright and of the transposed storage (`run[0]`), and the
-    /// same for rings that may hold subnormal sums (`run[1]`, see [`RingField::may_be_small`]).
-    run: [[RunFn; 2]; 2],
+    /// The kernel for runs of the upright and of the transposed storage.
+    run: [RunFn; 2],
+    /// The same for rings that may hold subnormal sums, where the kernel has such a variant
+    /// (see [`RingField::may_be_small`]).
+    run_small: Option<[RunFn; 2]>,
     /// Primary locations of ring 0, when stored.
     ring0: Vec<u32>,
     /// Per ring: the last guess of [`RingField::may_be_small`], and computations since.
@@ -118,13 +120,15 @@ impl RingField {
     /// The field of `rings` under `law` computing rings `lo.max(1)..hi`, at zero displacement.
     pub fn new(grid: &Grid, rings: &Rings, law: Law, lo: usize, hi: usize, isa: Isa) -> RingField {
         let plan = Plan::new(grid, rings, law, lo, hi);
-        let run = [false, true].map(|small| {
-            [false, true].map(|t| match plan.sums {
-                Sums::First => simd::select::<8, 0>(isa, t, small),
-                Sums::Second => simd::select::<0, 16>(isa, t, small),
-                Sums::Both => simd::select::<8, 16>(isa, t, small),
-            })
-        });
+        let select = |t: bool, small: bool| match plan.sums {
+            Sums::First => simd::select::<8, 0>(isa, t, small),
+            Sums::Second => simd::select::<0, 16>(isa, t, small),
+            Sums::Both => simd::select::<8, 16>(isa, t, small),
+        };
+        let run = [false, true].map(|t| select(t, false).expect("every kernel has a plain form"));
+        let run_small = select(false, true)
+            .zip(select(true, true))
+            .map(|(u, t)| [u, t]);
         let c = law.coefficients();
         // Every listed cell is a true cell.
         let primaries = |cells: &[u32]| -> Vec<u32> {
@@ -153,6 +157,7 @@ impl RingField {
             grid: *grid,
             coeffs: [c.c1, c.c2],
             run,
+            run_small,
             ring0,
             small: vec![(false, 0); rings.max_ring() + 1],
         }
@@ -183,16 +188,22 @@ impl RingField {
         let in_place = self.plan.in_place[r];
         // The guess of `may_be_small`, made again every `RECHECK` computations of the ring:
         // values change slowly from step to step, and the look (1 cell in 32 of two rings)
-        // would otherwise cost a few percent of a short ring's time.
+        // would otherwise cost a few percent of a short ring's time. Kernels without a variant
+        // for small values (AVX2, portable) never look.
         const RECHECK: u8 = 8;
-        let (small, age) = self.small[r];
-        let small = if age == 0 {
-            self.may_be_small(r)
-        } else {
-            small
+        let kernels = match self.run_small {
+            Some(run_small) => {
+                let (small, age) = self.small[r];
+                let small = if age == 0 {
+                    self.may_be_small(r)
+                } else {
+                    small
+                };
+                self.small[r] = (small, (age + 1) % RECHECK);
+                if small { run_small } else { self.run }
+            }
+            None => self.run,
         };
-        self.small[r] = (small, (age + 1) % RECHECK);
-        let kernels = self.run[small as usize];
         let base = padded_ptr(&mut self.buf);
         let scratch = padded_ptr(&mut self.scratch);
         let plan = &self.plan;

@@ -67,23 +67,25 @@ impl Isa {
 
 /// The kernel for `isa` (which must be available) with `F` and `S` slots, for runs of the
 /// upright storage (`transposed` false: slot `(di, dj)` is `di` along the run, `dj` across) or
-/// of the transposed one (the other way round). With `small`, a kernel for rings that may hold
-/// subnormal sums: the same bits, faster there and slower elsewhere (see [`mul_exact`]); only
-/// the AVX-512 kernel has such a variant.
+/// of the transposed one (the other way round). With `small`, the kernel for rings that may
+/// hold subnormal sums: the same bits, faster there and slower elsewhere (see [`mul_exact`]);
+/// `None` if `isa` has no such variant (only the AVX-512 kernel has one).
 pub(crate) fn select<const F: usize, const S: usize>(
     isa: Isa,
     transposed: bool,
     small: bool,
-) -> RunFn {
+) -> Option<RunFn> {
     assert!(isa.available(), "{isa:?} is not available on this CPU");
-    match isa {
+    let plain: RunFn = match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => match (transposed, small) {
-            (false, false) => avx512_rows::<F, S, false, false>,
-            (true, false) => avx512_rows::<F, S, true, false>,
-            (false, true) => avx512_rows::<F, S, false, true>,
-            (true, true) => avx512_rows::<F, S, true, true>,
-        },
+        Isa::Avx512 => {
+            return Some(match (transposed, small) {
+                (false, false) => avx512_rows::<F, S, false, false>,
+                (true, false) => avx512_rows::<F, S, true, false>,
+                (false, true) => avx512_rows::<F, S, false, true>,
+                (true, true) => avx512_rows::<F, S, true, true>,
+            });
+        }
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 if fma_adds_pay() => match transposed {
             false => avx2_fma::<F, S, false>,
@@ -95,7 +97,8 @@ pub(crate) fn select<const F: usize, const S: usize>(
             true => avx2_add::<F, S, true>,
         },
         _ => portable::<F, S>,
-    }
+    };
+    (!small).then_some(plain)
 }
 
 /// Whether the AVX2 kernel sends half its adds through the multiply-add units: on AMD CPUs with
@@ -768,12 +771,12 @@ mod tests {
         for isa in [Isa::Avx512, Isa::Avx2] {
             for (transposed, small) in [(false, false), (true, false), (false, true), (true, true)]
             {
-                if isa.available() {
-                    variants.push((
-                        format!("{isa:?}, small {small}"),
-                        transposed,
-                        select::<F, S>(isa, transposed, small),
-                    ));
+                if let Some(run) = isa
+                    .available()
+                    .then(|| select::<F, S>(isa, transposed, small))
+                    .flatten()
+                {
+                    variants.push((format!("{isa:?}, small {small}"), transposed, run));
                 }
             }
         }
